@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tspfl_bringup</name>
+  <version>0.1.0</version>
+  <description>
+    Parameter files for every tspfl robot (installed to
+    share/tspfl_bringup/config); later the one-command bringup, recorder and
+    review tools that start and use all tspfl nodes.
+  </description>
+  <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>tspfl_msgs</exec_depend>
+  <exec_depend>tspfl_sim</exec_depend>
+  <exec_depend>tspfl_controller</exec_depend>
+  <exec_depend>tspfl_planner</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

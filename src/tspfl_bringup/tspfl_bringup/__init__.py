@@ -1,0 +1,1 @@
+"""Configuration (and later bringup) of tspfl."""

@@ -1,0 +1,30 @@
+"""Build script of the ament_python package tspfl_controller (colcon, or pip on the pip-only path)."""
+
+from setuptools import find_packages, setup
+
+package_name = 'tspfl_controller'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        # The ament index marker: how ros2 run and ament_index_python find the package.
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='tspfl maintainers',
+    maintainer_email='tspfl-maintainers@example.org',
+    description=(
+        "Task spaces (y, J, J'q') and the task-space partial feedback linearization law "
+        '(Shkolnik and Tedrake, Theorems 1 and 2) with PD on y; the controller node.'
+    ),
+    license='Apache-2.0',
+    entry_points={
+        # Node executables, installed to <prefix>/lib/tspfl_controller/<name> (setup.cfg) so that
+        # 'ros2 run tspfl_controller <name>' finds them. None exist yet.
+        'console_scripts': [],
+    },
+)

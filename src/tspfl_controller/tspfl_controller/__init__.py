@@ -1,0 +1,1 @@
+"""Task spaces, the task-space PFL law and (later) the controller node of tspfl."""

@@ -1,0 +1,23 @@
+cmake_minimum_required(VERSION 3.8)
+project(tspfl_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+
+# Every interface of the package; tests import each one found in msg/ and srv/.
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/TaskSpacePoint.msg"
+  "msg/TaskSpaceTrajectory.msg"
+  "msg/PlannerStatistics.msg"
+  "msg/PlanVerification.msg"
+  "msg/SwingUpPlan.msg"
+  "msg/ControllerState.msg"
+  "srv/PlanSwingUp.srv"
+  DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,31 @@
+"""Build script of the ament_python package tspfl_planner (colcon, or pip on the pip-only path)."""
+
+from setuptools import find_packages, setup
+
+package_name = 'tspfl_planner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        # The ament index marker: how ros2 run and ament_index_python find the package.
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='tspfl maintainers',
+    maintainer_email='tspfl-maintainers@example.org',
+    description=(
+        'Pruned task-space search for swing-up plans (Shkolnik and Tedrake, Algorithms 1 '
+        'and 2), its batched kernels and the plan verifier; the planner node and its '
+        'client.'
+    ),
+    license='Apache-2.0',
+    entry_points={
+        # Node executables, installed to <prefix>/lib/tspfl_planner/<name> (setup.cfg) so that
+        # 'ros2 run tspfl_planner <name>' finds them. None exist yet.
+        'console_scripts': [],
+    },
+)

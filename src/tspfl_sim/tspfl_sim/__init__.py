@@ -1,0 +1,1 @@
+"""Robot model, split dynamics and (later) the simulator node of tspfl."""

@@ -1,0 +1,117 @@
+"""Shared fixtures of the tspfl test suite.
+
+- Every test session claims its own ROS_DOMAIN_ID (1..101, held with a lock
+  file so that parallel sessions on this machine never share one) and keeps
+  DDS discovery on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). Both
+  are set in os.environ for the whole session, so in-process rclpy and every
+  child process use them.
+- ``ros_env``: the environment of a user who ran ``source setup_env.sh``, plus
+  the settings above: what node processes are started with.
+- ``launch``: starts processes (scripts, ``python -m`` modules, executables)
+  in that environment and always stops them at teardown (ros_process.py).
+
+Nothing here imports rclpy: math tests must run without ROS.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ros_process import Launcher
+
+REPO = Path(__file__).resolve().parents[1]
+TEST_DIR = REPO / 'test'
+HELPERS = TEST_DIR / 'helpers'
+VENV = REPO / '.venv'
+
+_DOMAIN_LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp')) / 'tspfl-ros-domains'
+_DOMAIN_MIN, _DOMAIN_MAX = 1, 101  # 0 is everyone's default; > 101 can collide with ephemeral ports
+
+
+def _claim_domain_id() -> tuple[int, object]:
+    """A ROS domain id no other test session on this machine holds, and its lock."""
+    requested = os.environ.get('TSPFL_TEST_ROS_DOMAIN_ID')
+    _DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    span = _DOMAIN_MAX - _DOMAIN_MIN + 1
+    if requested:
+        candidates = [int(requested)]
+    else:
+        start = os.getpid() % span
+        candidates = [_DOMAIN_MIN + (start + k) % span for k in range(span)]
+    for domain in candidates:
+        lock = open(_DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        lock.write(f'{os.getpid()}\n')
+        lock.flush()
+        return domain, lock
+    raise RuntimeError(f'no free ROS domain id in {candidates[0]}..{candidates[-1]}')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def ros_domain_id() -> int:
+    """This session's ROS_DOMAIN_ID, exported (with localhost-only discovery) to os.environ."""
+    domain, lock = _claim_domain_id()
+    saved = {k: os.environ.get(k) for k in
+             ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+              'ROS_LOCALHOST_ONLY')}
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_STATIC_PEERS', None)
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above replaces it
+    os.environ.setdefault('MPLBACKEND', 'Agg')
+    yield domain
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+    lock.close()
+
+
+def sourced_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment after ``source setup_env.sh`` in bash, starting from ``base``."""
+    base = dict(os.environ if base is None else base)
+    script = f'source {REPO / "setup_env.sh"} >/dev/null && env -0'
+    out = subprocess.run(['bash', '-c', script], env=base, cwd=REPO, check=True,
+                         capture_output=True, timeout=30).stdout
+    env = {}
+    for item in out.split(b'\0'):
+        if b'=' in item:
+            key, _, value = item.partition(b'=')
+            env[key.decode()] = value.decode(errors='surrogateescape')
+    return env
+
+
+@pytest.fixture(scope='session')
+def ros_env(ros_domain_id, tmp_path_factory) -> dict[str, str]:
+    """Environment for node processes: setup_env.sh entered, this session's domain."""
+    env = sourced_env()
+    env['ROS_DOMAIN_ID'] = str(ros_domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    env['ROS_LOG_DIR'] = str(tmp_path_factory.mktemp('ros_log'))
+    env['MPLBACKEND'] = 'Agg'
+    return env
+
+
+@pytest.fixture
+def launch(ros_env, tmp_path) -> Launcher:
+    """Start processes in ``ros_env``; all are stopped (SIGINT, then SIGKILL) at teardown."""
+    launcher = Launcher(ros_env, log_dir=tmp_path / 'logs', cwd=REPO)
+    yield launcher
+    launcher.stop_all()
+
+
+def pytest_report_header(config):
+    return [f'tspfl: repo {REPO}, python {sys.executable}']

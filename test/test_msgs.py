@@ -1,0 +1,108 @@
+"""tspfl_msgs: every interface imports, carries units, and survives serialization."""
+
+import importlib
+import re
+from pathlib import Path
+
+import pytest
+
+from msg_samples import (make_controller_state, make_plan, make_request, make_response,
+                         unpopulated_fields)
+
+MSGS_DIR = Path(__file__).resolve().parents[1] / 'src' / 'tspfl_msgs'
+INTERFACE_FILES = sorted(MSGS_DIR.glob('msg/*.msg')) + sorted(MSGS_DIR.glob('srv/*.srv'))
+
+
+def test_interfaces_exist():
+    names = {f.name for f in INTERFACE_FILES}
+    assert {'PlanSwingUp.srv', 'SwingUpPlan.msg', 'ControllerState.msg'} <= names
+
+
+@pytest.mark.parametrize('path', INTERFACE_FILES, ids=lambda p: f'{p.parent.name}/{p.stem}')
+def test_interface_imports(path):
+    module = importlib.import_module(f'tspfl_msgs.{path.parent.name}')
+    cls = getattr(module, path.stem)
+    if path.suffix == '.srv':
+        cls.Request()
+        cls.Response()
+    else:
+        cls()
+
+
+def _definition_lines(path):
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        stripped = line.strip()
+        if stripped and not stripped.startswith('#') and stripped != '---':
+            yield number, stripped
+
+
+@pytest.mark.parametrize('path', INTERFACE_FILES, ids=lambda p: f'{p.parent.name}/{p.stem}')
+def test_every_field_has_units_and_every_constant_a_comment(path):
+    """Fields: a trailing '# [unit] ...' comment ([-] non-physical, [1] dimensionless)."""
+    problems = []
+    for number, line in _definition_lines(path):
+        definition, _, comment = line.partition('#')
+        comment = comment.strip()
+        is_constant = '=' in definition
+        if is_constant and not comment:
+            problems.append(f'{path.name}:{number}: constant without a comment: {line}')
+        if not is_constant and not re.match(r'\[[^\]]+\]\s+\S', comment):
+            problems.append(f'{path.name}:{number}: field without "# [unit] description": {line}')
+    assert not problems, '\n'.join(problems)
+
+
+def test_goal_level_constants_agree():
+    from tspfl_msgs.msg import SwingUpPlan
+    from tspfl_msgs.srv import PlanSwingUp
+    for name in ('GOAL_LEVEL_COM_UPRIGHT', 'GOAL_LEVEL_NO_WHIRL', 'GOAL_LEVEL_STRAIGHT'):
+        assert getattr(PlanSwingUp.Request, name) == getattr(SwingUpPlan, name)
+    assert (SwingUpPlan.GOAL_LEVEL_COM_UPRIGHT, SwingUpPlan.GOAL_LEVEL_NO_WHIRL,
+            SwingUpPlan.GOAL_LEVEL_STRAIGHT) == (1, 2, 3)
+    assert PlanSwingUp.Request.GOAL_LEVEL_DEFAULT == 0
+
+
+def test_error_codes_are_distinct():
+    from tspfl_msgs.srv import PlanSwingUp
+    codes = {k: v for k, v in vars(PlanSwingUp.Response).items() if k.startswith('ERROR_')}
+    assert codes['ERROR_NONE'] == 0
+    assert len(set(codes.values())) == len(codes) >= 8
+
+
+SAMPLES = {
+    'PlanSwingUp.Request': (lambda: make_request(seed=3), frozenset()),
+    # a failure answer with the plan attached; success is false there
+    'PlanSwingUp.Response': (lambda: make_response(make_request(seed=3)), frozenset({'success'})),
+    'SwingUpPlan': (lambda: make_plan(seed=4), frozenset()),
+    'ControllerState': (lambda: make_controller_state(seed=2), frozenset()),
+}
+
+
+@pytest.mark.parametrize('name', sorted(SAMPLES))
+def test_samples_are_fully_populated(name):
+    make, allowed = SAMPLES[name]
+    assert unpopulated_fields(make(), allowed=allowed) == []
+
+
+@pytest.mark.parametrize('name', sorted(SAMPLES))
+def test_serialization_round_trip(name):
+    from rclpy.serialization import deserialize_message, serialize_message
+    make, _ = SAMPLES[name]
+    original = make()
+    data = serialize_message(original)
+    assert isinstance(data, bytes) and len(data) > 100
+    copy = deserialize_message(data, type(original))
+    assert copy == original
+    assert copy is not original
+    assert serialize_message(copy) == data
+
+
+def test_successful_response_round_trip():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from tspfl_msgs.srv import PlanSwingUp
+    response = make_response(make_request(seed=9))
+    response.success = True
+    response.error_code = PlanSwingUp.Response.ERROR_NONE
+    copy = deserialize_message(serialize_message(response), PlanSwingUp.Response)
+    assert copy == response and copy.success
+    assert list(copy.plan.joint_trajectory.points[0].positions) == list(
+        make_request(seed=9).start_position)

@@ -1,0 +1,131 @@
+#!/usr/bin/env bash
+# Set up the tspfl workspace in .venv/ (the target of `make setup`).
+#
+# Steps, each skipped when its inputs have not changed since it last succeeded
+# (stamps in .venv/.tspfl/):
+#   1. tools     check python3.11 (with headers), cmake, a C/C++ compiler, make
+#   2. venv      create .venv with python3.11 -m venv, pip pinned
+#   3. pip       pip install -r requirements.txt -c constraints.txt
+#   4. cmake     rewrite the ROS wheels' build-machine paths in .venv/share/**/*.cmake
+#   5. colcon    colcon build of the packages in src/ whose build inputs changed
+#   6. link      .pth for the symlink-installed Python packages; executables in .venv/bin
+#   7. smoke     after a build: every package found in the ament index, imports, interfaces load
+#
+# Any failure stops the script with a message naming the step.
+# Environment: PYTHON (default python3.11, else python3), TSPFL_VENV (default <repo>/.venv).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+VENV="${TSPFL_VENV:-$ROOT/.venv}"
+STAMPS="$VENV/.tspfl"
+PIP_VERSION="26.3"
+STEP="start"
+
+on_exit() {
+    local rc=$?
+    if [ "$rc" -ne 0 ]; then
+        echo "" >&2
+        echo "tspfl setup FAILED in step '$STEP' (exit code $rc)." >&2
+        echo "Fix the error shown above and run 'make setup' again." >&2
+    fi
+}
+trap on_exit EXIT
+
+step() {
+    STEP="$1"
+    echo "==> [$1] $2"
+}
+
+fail() {
+    echo "ERROR: $*" >&2
+    exit 1
+}
+
+sha_of() {
+    # sha256 of the given strings and files, in order
+    { for x in "$@"; do if [ -f "$x" ]; then cat "$x"; else printf '%s\n' "$x"; fi; done; } \
+        | sha256sum | cut -d' ' -f1
+}
+
+# --------------------------------------------------------------------------
+step tools "checking build tools"
+if [ -z "${PYTHON:-}" ]; then
+    if command -v python3.11 >/dev/null 2>&1; then PYTHON=python3.11; else PYTHON=python3; fi
+fi
+command -v "$PYTHON" >/dev/null 2>&1 || fail "$PYTHON not found: install Python 3.11 (Debian 12: apt-get install python3 python3-venv python3-dev)"
+PYVER="$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+[ "$PYVER" = "3.11" ] || fail "$PYTHON is Python $PYVER; the ROS 2 Jazzy wheels need CPython 3.11 (set PYTHON=/path/to/python3.11)"
+PYINC="$("$PYTHON" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+[ -f "$PYINC/Python.h" ] || fail "Python headers missing ($PYINC/Python.h): apt-get install python3-dev"
+"$PYTHON" -c 'import venv, ensurepip' 2>/dev/null || fail "the venv module is incomplete: apt-get install python3-venv"
+for tool in cmake make gcc g++; do
+    command -v "$tool" >/dev/null 2>&1 || fail "$tool not found: apt-get install cmake build-essential"
+done
+
+# --------------------------------------------------------------------------
+step venv "virtual environment $VENV"
+if [ -x "$VENV/bin/python" ] && ! "$VENV/bin/python" -c '' 2>/dev/null; then
+    fail "$VENV exists but its python does not run (was the base interpreter moved?): remove $VENV and run make setup again"
+fi
+if [ ! -x "$VENV/bin/python" ]; then
+    "$PYTHON" -m venv "$VENV"
+    "$VENV/bin/python" -m pip install --quiet "pip==$PIP_VERSION"
+    echo "    created with $("$VENV/bin/python" --version), pip $PIP_VERSION"
+else
+    echo "    exists"
+fi
+mkdir -p "$STAMPS"
+PY="$VENV/bin/python"
+
+# --------------------------------------------------------------------------
+step pip "pinned packages (requirements.txt, locked by constraints.txt)"
+PIP_KEY="$(sha_of "python $PYVER" "pip $PIP_VERSION" requirements.txt constraints.txt)"
+if [ "$(cat "$STAMPS/pip" 2>/dev/null || true)" = "$PIP_KEY" ]; then
+    echo "    up to date (requirements.txt and constraints.txt unchanged)"
+else
+    "$PY" -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+    # Everything installed must be in the lock, so a new machine gets what was tested.
+    "$PY" -m pip freeze --exclude-editable | "$PY" tools/setup_helpers.py check-lock constraints.txt
+    echo "$PIP_KEY" > "$STAMPS/pip"
+    echo "    installed"
+fi
+
+# --------------------------------------------------------------------------
+step cmake "repairing the wheels' CMake paths"
+"$PY" tools/setup_helpers.py fix-cmake "$VENV"
+
+# --------------------------------------------------------------------------
+step colcon "building src/ into $VENV"
+# --symlink-install: Python sources of the ament_python packages are used in
+# place, so editing them needs no rebuild; only build inputs (package.xml,
+# setup.py, setup.cfg, resource/, data files, interfaces, CMake) are hashed.
+COLCON_ARGS=(--base-paths src --merge-install --symlink-install
+             --install-base "$VENV" --build-base "$VENV/colcon/build"
+             --event-handlers desktop_notification- status-
+             --cmake-args -DBUILD_TESTING=OFF "-DPython3_EXECUTABLE=$PY")
+CHANGED="$("$PY" tools/setup_helpers.py changed-packages "$VENV" "$STAMPS/colcon" "${COLCON_ARGS[*]}")"
+if [ -z "$CHANGED" ]; then
+    echo "    nothing to rebuild (no build input changed)"
+else
+    echo "    building: $CHANGED"
+    # shellcheck disable=SC2086
+    env VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" \
+        AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
+        COLCON_LOG_PATH="$VENV/colcon/log" COLCON_HOME="$VENV/colcon/home" \
+        "$VENV/bin/colcon" build "${COLCON_ARGS[@]}" --packages-select $CHANGED
+fi
+
+# --------------------------------------------------------------------------
+step link "Python path and executables"
+"$PY" tools/setup_helpers.py link "$VENV"
+if [ -n "$CHANGED" ]; then
+    step smoke "checking the rebuilt workspace"
+    env AMENT_PREFIX_PATH="$VENV" "$PY" tools/setup_helpers.py smoke "$VENV"
+    # Only now are the packages recorded as built: a failed check rebuilds them next time.
+    # shellcheck disable=SC2086
+    "$PY" tools/setup_helpers.py record-packages "$VENV" "$STAMPS/colcon" "${COLCON_ARGS[*]}" $CHANGED
+fi
+
+STEP="done"
+echo "==> setup complete. Enter the environment with:  source setup_env.sh"
