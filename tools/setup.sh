@@ -32,8 +32,13 @@ on_exit() {
 }
 trap on_exit EXIT
 
+STEP_START=$SECONDS
 step() {
+    if [ "$STEP" != "start" ] && [ $((SECONDS - STEP_START)) -ge 2 ]; then
+        echo "    ($STEP: $((SECONDS - STEP_START)) s)"
+    fi
     STEP="$1"
+    STEP_START=$SECONDS
     echo "==> [$1] $2"
 }
 
@@ -70,7 +75,8 @@ if [ -x "$VENV/bin/python" ] && ! "$VENV/bin/python" -c '' 2>/dev/null; then
 fi
 if [ ! -x "$VENV/bin/python" ]; then
     "$PYTHON" -m venv "$VENV"
-    "$VENV/bin/python" -m pip install --quiet "pip==$PIP_VERSION"
+    { "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "pip==$PIP_VERSION" 2>&1 1>&3 \
+          | { grep -v "is ignored: it is neither a file nor a directory" || true; } >&2; } 3>&1
     echo "    created with $("$VENV/bin/python" --version), pip $PIP_VERSION"
 else
     echo "    exists"
@@ -84,7 +90,11 @@ PIP_KEY="$(sha_of "python $PYVER" "pip $PIP_VERSION" requirements.txt constraint
 if [ "$(cat "$STAMPS/pip" 2>/dev/null || true)" = "$PIP_KEY" ]; then
     echo "    up to date (requirements.txt and constraints.txt unchanged)"
 else
-    "$PY" -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+    # This machine's pip config names local index directories that hold only some
+    # projects; pip warns once per project it does not find there. Drop that noise.
+    { "$PY" -m pip install --quiet --disable-pip-version-check \
+          -r requirements.txt -c constraints.txt 2>&1 1>&3 \
+          | { grep -v "is ignored: it is neither a file nor a directory" || true; } >&2; } 3>&1
     # Everything installed must be in the lock, so a new machine gets what was tested.
     "$PY" -m pip freeze --exclude-editable | "$PY" tools/setup_helpers.py check-lock constraints.txt
     echo "$PIP_KEY" > "$STAMPS/pip"
@@ -127,5 +137,4 @@ if [ -n "$CHANGED" ]; then
     "$PY" tools/setup_helpers.py record-packages "$VENV" "$STAMPS/colcon" "${COLCON_ARGS[*]}" $CHANGED
 fi
 
-STEP="done"
-echo "==> setup complete. Enter the environment with:  source setup_env.sh"
+step done "setup complete in $SECONDS s. Enter the environment with:  source setup_env.sh"
