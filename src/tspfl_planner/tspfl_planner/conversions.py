@@ -1,0 +1,85 @@
+"""Plan -> tspfl_msgs/SwingUpPlan (the controller reads it back with
+``tspfl_controller.plan_msgs.reference_from_msg``)."""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from trajectory_msgs.msg import JointTrajectoryPoint
+from tspfl_msgs.msg import (PlannerStatistics, PlanVerification, SwingUpPlan,
+                            TaskSpacePoint)
+
+from tspfl_planner import kernels
+from tspfl_planner.planning import PlanOutcome
+from tspfl_planner.search import PLANNING_TASKS
+
+UNITS = {'angle': 'rad', 'radius': 'm'}
+
+
+def duration(seconds: float) -> Duration:
+    ns = int(round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
+                verify_step: float, segment_tolerance: float) -> SwingUpPlan:
+    plan = outcome.plan
+    res = plan.result
+    opts = res.options
+    tr = plan.trajectory
+    msg = SwingUpPlan()
+    msg.header = header
+    msg.joint_pattern = robot.pattern
+    msg.joint_names = list(robot.joint_names)
+    msg.torque_limits = robot.torque_limits.tolist()
+    msg.torque_margin = float(opts.torque_margin)
+    msg.seed = int(seed)
+    msg.goal_level_requested = int(opts.goal.level)
+    jt = msg.joint_trajectory
+    jt.header = header
+    jt.joint_names = list(robot.joint_names)
+    ts = msg.task_space_trajectory
+    ts.task_space = plan.task
+    ts.coordinate_names = list(plan.task_names)
+    ts.coordinate_units = [UNITS[c] for c in PLANNING_TASKS[plan.task][1]]
+    for k in range(tr.t.size):
+        stamp = duration(tr.t[k])
+        jt.points.append(JointTrajectoryPoint(
+            positions=tr.q[k].tolist(), velocities=tr.dq[k].tolist(),
+            accelerations=tr.ddq[k].tolist(), effort=tr.tau[k].tolist(),
+            time_from_start=stamp))
+        ts.points.append(TaskSpacePoint(
+            y=tr.y[k].tolist(), y_dot=tr.dy[k].tolist(),
+            y_ddot=tr.ddy[k].tolist(), time_from_start=stamp))
+    p = kernels.chain_params(robot)
+    yq, _, _, _ = kernels.point_polar_batch(p, res.q[-1:], res.dq[-1:], 'com',
+                                            ('angle', 'radius'))
+    energy = kernels.energy_batch(p, res.q[-1:], res.dq[-1:])[0]
+    msg.statistics = PlannerStatistics(
+        nodes_simulated=int(res.stats.children_simulated),
+        nodes_kept_per_depth=[int(x) for x in res.stats.nodes_per_depth],
+        depth_reached=int(res.stats.depth_reached),
+        step_duration=float(opts.step_duration),
+        planning_time=float(outcome.planning_time),
+        final_goal_error=float(res.goal_error),
+        final_r_com_ratio=float(yq[0, 1] / robot.straight_com_radius()),
+        final_energy_error=float(energy - kernels.upright_energy(p)),
+        goal_level_reached=int(res.level),
+        joint_winding=res.q[-1].tolist(),
+        max_joint_winding=np.max(np.abs(tr.q), axis=0).tolist())
+    v = PlanVerification(integration_step=float(verify_step),
+                         segment_tolerance=float(segment_tolerance))
+    seg, cl = outcome.segments, outcome.closed_loop
+    v.performed = seg is not None
+    if seg is not None:
+        v.segments_ok = bool(seg.ok)
+        v.segment_max_error = float(seg.max_error)
+        lim = robot.torque_limits[robot.actuated]
+        v.max_torque_ratio = float(np.max(np.abs(res.tau[:, robot.actuated])
+                                          / lim)) if res.tau.size else 0.0
+    if cl is not None:
+        v.closed_loop_ok = bool(cl.level >= opts.goal.level)
+        v.closed_loop_goal_level = int(cl.level)
+    v.message = '' if outcome.success else outcome.message
+    msg.verification = v
+    return msg

@@ -1,0 +1,67 @@
+"""Swing-up goal levels, and how far a chain is from each (plain numpy).
+
+Level 1 (COM upright): theta_com within ``theta_tolerance`` of vertical and
+    r_com at least ``radius_fraction`` of its straight-chain value (a crumpled
+    chain holding its COM just above the pivot does not count).
+Level 2 (no whirl): level 1, and along the whole path every relative joint
+    i >= 2 stayed within +-pi on the unwound angle and the base joint within
+    +-2 pi: no link has whirled a full turn.
+Level 3 (straight and slow): level 2, and now |q_i| < ``straight_tolerance``
+    for i >= 2 and every |q_i'| < ``speed_tolerance``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+LEVEL_NONE, LEVEL_COM_UPRIGHT, LEVEL_NO_WHIRL, LEVEL_STRAIGHT = 0, 1, 2, 3
+LEVEL_NAMES = {0: 'none', 1: 'com upright', 2: 'no whirl',
+               3: 'straight and slow'}
+
+
+@dataclass(frozen=True)
+class GoalSpec:
+    level: int = LEVEL_COM_UPRIGHT
+    theta_tolerance: float = 0.1     # rad, |theta_com - pi|
+    radius_fraction: float = 0.8     # of the straight chain's r_com
+    straight_tolerance: float = 0.3  # rad, |q_i| for i >= 2 (level 3)
+    speed_tolerance: float = 1.0     # rad/s, every |q_i'| (level 3)
+
+    def validate(self):
+        if self.level not in (1, 2, 3):
+            raise ValueError(f'goal_level: must be 1, 2 or 3, got {self.level}')
+        for name in ('theta_tolerance', 'radius_fraction',
+                     'straight_tolerance', 'speed_tolerance'):
+            x = getattr(self, name)
+            if not (np.isfinite(x) and x > 0):
+                raise ValueError(f'{name}: must be positive, got {x}')
+
+
+def wrap(x):
+    return np.pi - np.mod(np.pi - np.asarray(x), 2.0 * np.pi)
+
+
+def whirl_bounds(n: int):
+    """(lower, upper) joint bounds (rad) that level 2 allows along a path."""
+    upper = np.full(n, np.pi)
+    upper[0] = 2.0 * np.pi
+    return -upper, upper
+
+
+def goal_levels(goal: GoalSpec, theta_com, r_com, r_straight, q, dq, winding):
+    """The level (B,) int reached by B states.
+
+    theta_com, r_com: (B,); q, dq: (B, n); winding: (B, n) the largest |q_i|
+    seen along each state's path (rad).
+    """
+    theta_err = np.abs(wrap(np.asarray(theta_com) - np.pi))
+    level1 = (theta_err < goal.theta_tolerance) & (
+        np.asarray(r_com) >= goal.radius_fraction * r_straight)
+    _, hi = whirl_bounds(q.shape[1])
+    level2 = level1 & np.all(winding <= hi, axis=1)
+    level3 = (level2
+              & np.all(np.abs(q[:, 1:]) < goal.straight_tolerance, axis=1)
+              & np.all(np.abs(dq) < goal.speed_tolerance, axis=1))
+    return level1.astype(int) + level2 + level3

@@ -1,0 +1,67 @@
+"""A plan as the controller needs it: dense states, torques and task values.
+
+The search keeps only the knots (one per action, every dT). A controller
+tracks between them, so each segment is re-integrated from its knot with the
+same kernel and held torque, recording every substep; y, y', y'' follow from
+the state (y'' = J q'' + J' q', with q'' from the dynamics, not the commanded
+v, which differs where the torque is held or the pseudo-inverse damped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Tuple
+
+import numpy as np
+
+from tspfl_controller.tracking import ReferenceTrajectory
+from tspfl_planner import kernels
+from tspfl_planner.search import (PLANNING_TASKS, TASK_COORD_NAMES,
+                                  SearchResult)
+
+
+@dataclass
+class Plan:
+    """A search result made dense: ``trajectory`` samples every substep."""
+    pattern: str
+    joint_names: Tuple[str, ...]
+    task: str                       # a key of PLANNING_TASKS
+    task_names: Tuple[str, ...]
+    trajectory: ReferenceTrajectory
+    knots: np.ndarray               # (D+1,) indices of the knots in it
+    result: SearchResult
+    verification: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return self.trajectory.duration
+
+
+def densify(robot, result: SearchResult, params=None) -> Plan:
+    p = params or kernels.chain_params(robot)
+    opts = result.options
+    point, coords = PLANNING_TASKS[opts.task]
+    qs, dqs, taus, knots = [result.q[:1]], [result.dq[:1]], [], [0]
+    for i in range(result.tau.shape[0]):
+        q_seg, dq_seg = kernels.simulate_dense(
+            p, result.q[i], result.dq[i], result.tau[i],
+            duration=opts.step_duration, substep=opts.substep)
+        qs.append(q_seg[1:])
+        dqs.append(dq_seg[1:])
+        taus.append(np.repeat(result.tau[i][None], q_seg.shape[0] - 1, 0))
+        knots.append(knots[-1] + q_seg.shape[0] - 1)
+    Q, V = np.vstack(qs), np.vstack(dqs)
+    k = Q.shape[0]
+    substeps = (knots[1] - knots[0]) if len(knots) > 1 else 1
+    dt = opts.step_duration / substeps
+    t = np.arange(k) * dt
+    last = result.tau[-1:] if result.tau.size else np.zeros((1, robot.n))
+    T = np.vstack(taus + [last]) if taus else last
+    ddQ = kernels.forward_dynamics_batch(p, Q, V, T)
+    y, dy, J, drift = kernels.point_polar_batch(p, Q, V, point, coords)
+    ddy = np.einsum('bpn,bn->bp', J, ddQ) + drift
+    return Plan(pattern=robot.pattern, joint_names=tuple(robot.joint_names),
+                task=opts.task, task_names=TASK_COORD_NAMES[opts.task],
+                trajectory=ReferenceTrajectory(t=t, y=y, dy=dy, ddy=ddy, q=Q,
+                                               dq=V, ddq=ddQ, tau=T),
+                knots=np.array(knots), result=result)

@@ -1,0 +1,267 @@
+"""The planner node: serves /plan_swing_up and publishes verified plans on
+/plan (transient-local).
+
+Planning takes seconds, so the service runs in its own reentrant callback
+group on a multi-threaded executor: parameter services and other callbacks
+keep being answered, and a second request while one runs is refused at once
+with ERROR_BUSY (it would otherwise wait without a word). The batch kernels
+release the GIL.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import fields
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
+from tspfl_msgs.msg import SwingUpPlan
+from tspfl_msgs.srv import PlanSwingUp
+
+from tspfl_controller.tracking import TrackingGains
+from tspfl_planner import kernels
+from tspfl_planner.conversions import plan_to_msg
+from tspfl_planner.goals import GoalSpec
+from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
+                                    ERROR_INVALID_REQUEST, VerifyOptions,
+                                    plan_swing_up, validate_start)
+from tspfl_planner.search import SearchOptions
+from tspfl_sim.model import Robot
+from tspfl_sim.robot_params import declare_robot
+
+#: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
+NODE_DEFAULTS = SearchOptions(torque_margin=0.3, max_time=60.0)
+
+SEARCH_DESCRIPTIONS = {
+    'task': "task space: 'com_polar' (theta_com, r_com), 'theta_com' or "
+            "'theta_end'",
+    'actions_per_dim': 'N, task accelerations per task coordinate',
+    'depth_limit': 'D, largest search depth (steps of step_duration)',
+    'branching': 'K: leaves kept per depth B = K N^p when nodes_per_depth = 0',
+    'nodes_per_depth': 'B, leaves kept per depth (0 = K N^p)',
+    'step_duration': 's, dT: how long each action is held',
+    'substep': 's, RK4 step inside dT',
+    'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
+           "(Theorem 1, the paper's)",
+    'action_grid': "'least_torque' (grid centred per node on its least-torque"
+                   " action) or 'fixed' (the paper's)",
+    'action_half_width': 'rad/s^2 and m/s^2 per task coordinate: half width '
+                         'of the action grid',
+    'damping': 'lambda of the damped pseudo-inverse near rank loss',
+    'torque_margin': 'fraction of each torque limit held back for feedback, '
+                     'in [0, 1)',
+    'pruning_alpha': 'alpha of Algorithm 2, in (0, 1]',
+    'energy_weight': 'metric weight of |E - E_goal| / E_goal',
+    'posture_weight': 'metric weight of the base-weighted |q_i| / pi, i >= 2',
+    'whirl_limit': 'forbid |q_i| > pi (i >= 2) along every step',
+    'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '
+                       'limit)',
+    'max_time': 's, default wall-clock budget of one search',
+}
+GOAL_DESCRIPTIONS = {
+    'level': 'goal level searched for by default: 1, 2 or 3',
+    'theta_tolerance': 'rad, |theta_com - pi| accepted as upright',
+    'radius_fraction': 'of the straight chain r_com, least accepted r_com',
+    'straight_tolerance': 'rad, |q_i| (i >= 2) accepted as straight (level 3)',
+    'speed_tolerance': 'rad/s, |q_i\'| accepted as slow (level 3)',
+}
+VERIFY_DESCRIPTIONS = {
+    'fine_step': 's, Pinocchio RK4 step of both plan checks',
+    'segment_tolerance': 'rad and rad/s, allowed knot mismatch of a segment',
+    'closed_loop': 'run the closed-loop check before answering',
+    'control_period': 's, tracking-law period in the closed-loop check',
+    'hold': 's, time after the plan kept in the closed-loop check',
+}
+GAIN_DESCRIPTIONS = {
+    'kp': '1/s^2, PD on the task coordinates y (closed-loop check)',
+    'kd': '1/s, PD on y',
+    'kp_joint': '1/s^2, null-space PD toward the planned actuated joints',
+    'kd_joint': '1/s, null-space PD toward the planned actuated joints',
+}
+
+# request field -> SearchOptions field (0 in the request = node parameter)
+REQUEST_OVERRIDES = ('depth_limit', 'actions_per_dim', 'nodes_per_depth',
+                     'step_duration', 'pruning_alpha', 'torque_margin')
+
+
+def _ros_value(x):
+    return list(map(float, x)) if isinstance(x, tuple) else x
+
+
+class PlannerNode(Node):
+    def __init__(self):
+        super().__init__('planner')
+        self.robot = Robot(declare_robot(self))
+        self.chain = kernels.chain_params(self.robot)
+        self._busy = threading.Lock()
+        self._stopping = False
+        self.declare_parameter(
+            'seed', 0, ParameterDescriptor(
+                description='seed used when a request leaves it at 0'))
+        self.publisher = self.create_publisher(
+            SwingUpPlan, 'plan',
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE))
+        self.service = self.create_service(
+            PlanSwingUp, 'plan_swing_up', self.on_request,
+            callback_group=ReentrantCallbackGroup())
+        # check the parameters now, so a bad config fails at start-up
+        self._defaults()
+        self._warm_up()
+        self.get_logger().info(
+            f'planning swing-ups for {self.robot.pattern} on /plan_swing_up')
+
+    def _declare_group(self, prefix, obj, descriptions):
+        values = {}
+        for f in fields(obj):
+            if f.name not in descriptions:
+                continue
+            name = f'{prefix}.{f.name}'
+            if not self.has_parameter(name):
+                self.declare_parameter(
+                    name, _ros_value(getattr(obj, f.name)),
+                    ParameterDescriptor(description=descriptions[f.name]))
+            values[f.name] = self.get_parameter(name).value
+        return values
+
+    def _defaults(self):
+        """(SearchOptions, VerifyOptions) from the node's parameters."""
+        goal = GoalSpec(**self._declare_group('goal', GoalSpec(),
+                                              GOAL_DESCRIPTIONS))
+        search = self._declare_group('search', NODE_DEFAULTS,
+                                     SEARCH_DESCRIPTIONS)
+        search['action_half_width'] = tuple(search['action_half_width'])
+        opts = NODE_DEFAULTS.with_overrides(goal=goal, **search).validate()
+        gains = TrackingGains(**self._declare_group(
+            'verify.gains', TrackingGains(), GAIN_DESCRIPTIONS))
+        verify = VerifyOptions(gains=gains, **self._declare_group(
+            'verify', VerifyOptions(), VERIFY_DESCRIPTIONS))
+        return opts, verify
+
+    def _warm_up(self):
+        """Compile the kernels now, not on the first request."""
+        n = self.robot.n
+        tau = np.zeros((1, n))
+        kernels.simulate_batch(self.chain, np.zeros((1, n)), np.zeros((1, n)),
+                               tau, duration=0.01, substep=0.01)
+        kernels.simulate_dense(self.chain, np.zeros(n), np.zeros(n), tau[0],
+                               duration=0.01, substep=0.01)
+        kernels.forward_dynamics_batch(self.chain, np.zeros((1, n)),
+                                       np.zeros((1, n)), tau)
+
+    def options_for(self, req):
+        """(q0, dq0, SearchOptions, seed, VerifyOptions) for a request, or
+        ValueError naming the bad field."""
+        opts, verify = self._defaults()
+        q0, dq0 = validate_start(self.robot, list(req.start_position),
+                                 list(req.start_velocity))
+        overrides = {}
+        for name in REQUEST_OVERRIDES:
+            value = getattr(req, name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f'{name}: must be finite, got {value}')
+            if value < 0:
+                raise ValueError(f'{name}: must be >= 0 (0 = node default), '
+                                 f'got {value}')
+            if value != 0:
+                overrides[name] = value
+        t = req.max_planning_time
+        if not math.isfinite(t) or t < 0:
+            raise ValueError(f'max_planning_time: must be >= 0 s (0 = node '
+                             f'default), got {t}')
+        if t > 0:
+            overrides['max_time'] = t
+        if req.goal_level != 0:
+            if req.goal_level not in (1, 2, 3):
+                raise ValueError(f'goal_level: must be 0 (default), 1, 2 or '
+                                 f'3, got {req.goal_level}')
+            overrides['goal'] = GoalSpec(**{**opts.goal.__dict__,
+                                            'level': int(req.goal_level)})
+        try:
+            opts = opts.with_overrides(**overrides).validate()
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+        seed = int(req.seed) or int(self.get_parameter('seed').value)
+        return q0, dq0, opts, seed, verify
+
+    def on_request(self, req, resp):
+        if not self._busy.acquire(blocking=False):
+            resp.success = False
+            resp.error_code = ERROR_BUSY
+            resp.message = ('busy: another swing-up is being planned; try '
+                            'again when it is answered')
+            return resp
+        try:
+            return self._plan(req, resp)
+        except Exception as exc:  # keep serving whatever happened
+            self.get_logger().error(f'planning failed: {exc!r}')
+            resp.success = False
+            resp.error_code = ERROR_INTERNAL
+            resp.message = f'internal error: {exc!r}'
+            return resp
+        finally:
+            self._busy.release()
+
+    def _plan(self, req, resp):
+        try:
+            q0, dq0, opts, seed, verify = self.options_for(req)
+        except ValueError as exc:
+            resp.success = False
+            resp.error_code = ERROR_INVALID_REQUEST
+            resp.message = f'invalid request: {exc}'
+            self.get_logger().warning(resp.message)
+            return resp
+        self.get_logger().info(
+            f'planning from q0={np.round(q0, 3).tolist()} to level '
+            f'{opts.goal.level} (seed {seed}, at most {opts.max_time:.1f} s)')
+        outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
+                                verify=verify, params=self.chain,
+                                should_stop=lambda: self._stopping)
+        resp.success = outcome.success
+        resp.error_code = outcome.code
+        resp.message = outcome.message
+        resp.goal_level_reached = int(outcome.level)
+        header = Header(stamp=self.get_clock().now().to_msg(),
+                        frame_id='pivot')
+        if outcome.plan is not None:
+            resp.plan = plan_to_msg(self.robot, outcome, seed=seed,
+                                    header=header, verify_step=verify.fine_step,
+                                    segment_tolerance=verify.segment_tolerance)
+        log = self.get_logger().info if outcome.success else \
+            self.get_logger().warning
+        log(f'{"plan ready" if outcome.success else "no plan"} in '
+            f'{outcome.planning_time:.2f} s: {outcome.message}')
+        if outcome.success:
+            self.publisher.publish(resp.plan)
+        return resp
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # a bad parameter: say which, exit non-zero
+        print(f'planner: {exc}', flush=True)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node._stopping = True
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,116 @@
+"""Plan a swing-up: search, densify, verify. The one entry point the planner
+node, the benchmark and the tests share (no rclpy)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from tspfl_controller.tracking import TrackingGains
+from tspfl_planner import kernels
+from tspfl_planner.plan import Plan, densify
+from tspfl_planner.search import SearchOptions, search
+from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
+                                  track_in_closed_loop, verify_segments)
+from tspfl_sim.model import Robot
+
+# Outcome codes; the same values as tspfl_msgs/srv/PlanSwingUp ERROR_*.
+ERROR_NONE = 0
+ERROR_INVALID_REQUEST = 1
+ERROR_BUSY = 2
+ERROR_TIMEOUT = 3
+ERROR_NO_PLAN = 4
+ERROR_VERIFICATION_FAILED = 5
+ERROR_CLOSED_LOOP_FAILED = 6
+ERROR_INTERNAL = 7
+
+
+@dataclass(frozen=True)
+class VerifyOptions:
+    fine_step: float = 1e-3           # s, Pinocchio RK4 step of both checks
+    segment_tolerance: float = 1e-3   # rad and rad/s at each knot
+    closed_loop: bool = True          # run check (b)
+    control_period: float = 2e-3      # s, tracking law rate in check (b)
+    hold: float = 0.5                 # s after the plan, holding its target
+    gains: TrackingGains = field(default_factory=TrackingGains)
+
+
+@dataclass
+class PlanOutcome:
+    success: bool
+    code: int
+    message: str
+    plan: Optional[Plan]
+    level: int                         # goal level the plan reached
+    segments: Optional[SegmentReport] = None
+    closed_loop: Optional[ClosedLoopReport] = None
+    planning_time: float = 0.0         # s, search plus verification
+
+
+def validate_start(robot: Robot, q0, dq0):
+    """Start state from a request: empty = rest; wrong size or NaN refused."""
+    out = []
+    for name, x in (('start_position', q0), ('start_velocity', dq0)):
+        x = np.zeros(robot.n) if x is None or len(x) == 0 else \
+            np.asarray(x, dtype=float)
+        if x.shape != (robot.n,):
+            raise ValueError(f'{name}: expected {robot.n} values for '
+                             f'{robot.pattern} (or none), got {x.size}')
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f'{name}: holds NaN or inf')
+        out.append(x)
+    return out
+
+
+def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
+                  verify: VerifyOptions = VerifyOptions(),
+                  params: Optional[kernels.ChainParams] = None,
+                  should_stop=None) -> PlanOutcome:
+    """Search from (q0, dq0), then check the plan (a) and (b).
+
+    success only for a plan that reached ``opts.goal.level`` and passed both
+    checks. A plan failing (a) is returned with ERROR_VERIFICATION_FAILED;
+    one failing (b) with ERROR_CLOSED_LOOP_FAILED; both with the plan.
+    """
+    t0 = time.perf_counter()
+    q0, dq0 = validate_start(robot, q0, dq0)
+    opts.validate()
+    result = search(robot, q0, dq0, opts, seed=seed, params=params,
+                    should_stop=should_stop)
+    plan = densify(robot, result, params)
+
+    def done(success, code, message, **kw):
+        return PlanOutcome(success, code, message, plan, result.level,
+                           planning_time=time.perf_counter() - t0, **kw)
+
+    if not result.found:
+        code = ERROR_TIMEOUT if result.stop_reason == 'timeout' \
+            else ERROR_NO_PLAN
+        return done(False, code, result.message)
+    seg = verify_segments(robot, plan, fine_step=verify.fine_step,
+                          tolerance=verify.segment_tolerance)
+    if not seg.ok:
+        return done(False, ERROR_VERIFICATION_FAILED,
+                    f'{result.message}, but segment check failed: '
+                    f'{seg.message}', segments=seg)
+    if not verify.closed_loop:
+        return done(True, ERROR_NONE, f'{result.message}; {seg.message}; '
+                    f'closed-loop check not run', segments=seg)
+    cl = track_in_closed_loop(robot, plan, gains=verify.gains,
+                              physics_step=verify.fine_step,
+                              control_period=verify.control_period,
+                              hold=verify.hold, goal=opts.goal)
+    if cl.level < opts.goal.level:
+        return done(False, ERROR_CLOSED_LOOP_FAILED,
+                    f'{result.message}, segments verified, but tracking it in '
+                    f'closed loop reached level {cl.level} < '
+                    f'{opts.goal.level} (torque saturated '
+                    f'{100 * cl.saturated_fraction:.0f}% of the time)',
+                    segments=seg, closed_loop=cl)
+    return done(True, ERROR_NONE,
+                f'{result.message}; segments verified; closed loop reached '
+                f'level {cl.level} at t = {cl.time_reached:.2f} s',
+                segments=seg, closed_loop=cl)

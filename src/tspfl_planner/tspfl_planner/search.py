@@ -1,0 +1,350 @@
+"""Pruned tree search in task space: Algorithm 1 with Algorithm 2 pruning.
+
+Shkolnik & Tedrake, Section V; restated in ../shared/EQUATIONS.md. Each node
+is a full state (q, q'); each action a task acceleration v from a grid of N
+values per task coordinate; the task-space PFL law (Theorem 1 or 2) turns v
+into a torque, which is checked against the limits and held for dT while the
+full underactuated dynamics is integrated. A depth is evaluated as a batch
+(``kernels``); when a depth holds more than B children, Algorithm 2 keeps B of
+them by a random ranking biased by a metric (energy to the goal plus a
+base-weighted distance from the straight pose, on unwound angles).
+
+Two families of options (see :class:`SearchOptions`):
+- paper-literal: ``action_grid='fixed'``, ``law='min_norm'``, no margin;
+- what makes it work (CALIBRATION.md): ``action_grid='least_torque'`` (the
+  grid is centred per node on its action of least torque), ``law='min_torque'``
+  (Theorem 2 with the null-space term minimising |tau|), a damped
+  pseudo-inverse near rank loss, and a torque margin that leaves the
+  controller authority for feedback.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields, replace
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from tspfl_planner import kernels
+from tspfl_planner.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
+                                 whirl_bounds, wrap)
+from tspfl_sim.model import Robot
+
+#: task space name -> (chain point, polar coordinates)
+PLANNING_TASKS = {
+    'com_polar': ('com', ('angle', 'radius')),
+    'theta_com': ('com', ('angle',)),
+    'theta_end': ('tip', ('angle',)),
+}
+TASK_COORD_NAMES = {'com_polar': ('theta_com', 'r_com'),
+                    'theta_com': ('theta_com',), 'theta_end': ('theta_end',)}
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """Settings of one search. Units in the comments; see module docstring."""
+    task: str = 'com_polar'             # a key of PLANNING_TASKS
+    actions_per_dim: int = 11           # N, task accelerations per coordinate
+    depth_limit: int = 65               # D
+    branching: float = 2.0              # K: B = K * N^p when nodes_per_depth=0
+    nodes_per_depth: int = 0            # B, leaves kept per depth (0: K N^p)
+    step_duration: float = 0.15         # dT, s, torque held per action
+    substep: float = 0.01               # s, RK4 step inside dT
+    law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
+    action_grid: str = 'least_torque'   # 'least_torque' (centred) | 'fixed'
+    action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
+    damping: float = 1e-4               # damped pseudo-inverse lambda
+    torque_margin: float = 0.0          # plan within (1 - margin) * limit
+    pruning_alpha: float = 0.25         # alpha of Algorithm 2
+    energy_weight: float = 1.0          # metric: |E - E_goal| / E_goal
+    posture_weight: float = 0.05        # metric: sum_i w_i |q_i| / pi, i >= 2
+    whirl_limit: bool = False           # hard |q_i| <= pi (i>=2) at substeps
+    max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
+    max_time: float = 60.0              # s of wall time, then give up
+    goal: GoalSpec = field(default_factory=GoalSpec)
+
+    @classmethod
+    def paper_literal(cls, **kw) -> 'SearchOptions':
+        """The paper's settings as printed: fixed grid, minimum-norm law."""
+        base = dict(action_grid='fixed', law='min_norm',
+                    action_half_width=(20.0, 10.0), torque_margin=0.0)
+        base.update(kw)
+        return cls(**base)
+
+    @property
+    def task_dim(self) -> int:
+        return len(PLANNING_TASKS[self.task][1])
+
+    @property
+    def leaves_per_depth(self) -> int:
+        if self.nodes_per_depth > 0:
+            return int(self.nodes_per_depth)
+        return max(1, int(round(self.branching
+                                * self.actions_per_dim ** self.task_dim)))
+
+    def validate(self) -> 'SearchOptions':
+        """Return self, or raise ValueError naming the bad field."""
+        def bad(name, why):
+            raise ValueError(f'{name}: {why}, got {getattr(self, name)!r}')
+        if self.task not in PLANNING_TASKS:
+            bad('task', f'must be one of {sorted(PLANNING_TASKS)}')
+        if self.law not in ('min_torque', 'min_norm'):
+            bad('law', "must be 'min_torque' or 'min_norm'")
+        if self.action_grid not in ('least_torque', 'fixed'):
+            bad('action_grid', "must be 'least_torque' or 'fixed'")
+        if not 1 <= self.actions_per_dim <= 101:
+            bad('actions_per_dim', 'must be in 1..101')
+        if not 1 <= self.depth_limit <= 100000:
+            bad('depth_limit', 'must be in 1..100000')
+        if not (self.nodes_per_depth == 0
+                or 1 <= self.nodes_per_depth <= 1000000):
+            bad('nodes_per_depth', 'must be 0 (= K N^p) or in 1..1000000')
+        if not (np.isfinite(self.branching) and 0 < self.branching <= 1000):
+            bad('branching', 'must be in (0, 1000]')
+        if self.leaves_per_depth * self.actions_per_dim ** self.task_dim > 5e7:
+            bad('nodes_per_depth', 'gives more than 5e7 children per depth')
+        for name, lo, hi in (('step_duration', 0.0, 5.0),
+                             ('substep', 0.0, 1.0),
+                             ('max_time', 0.0, 86400.0)):
+            x = getattr(self, name)
+            if not (np.isfinite(x) and lo < x <= hi):
+                bad(name, f'must be in ({lo}, {hi}] s')
+        if self.substep > self.step_duration:
+            bad('substep', 'must not exceed step_duration')
+        if not (np.isfinite(self.pruning_alpha)
+                and 0 < self.pruning_alpha <= 1):
+            bad('pruning_alpha', 'must be in (0, 1]')
+        if not (np.isfinite(self.torque_margin)
+                and 0 <= self.torque_margin < 1):
+            bad('torque_margin', 'must be in [0, 1)')
+        for name in ('damping', 'energy_weight', 'posture_weight',
+                     'max_joint_speed'):
+            x = getattr(self, name)
+            if not (np.isfinite(x) and x >= 0):
+                bad(name, 'must be finite and >= 0')
+        hw = np.asarray(self.action_half_width, dtype=float)
+        if hw.shape != (self.task_dim,) or not np.all(np.isfinite(hw)) \
+                or np.any(hw < 0):
+            bad('action_half_width',
+                f'needs {self.task_dim} finite values >= 0')
+        self.goal.validate()
+        return self
+
+    def with_overrides(self, **kw) -> 'SearchOptions':
+        """A copy with the given fields replaced (unknown names refused)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(kw) - known)
+        if unknown:
+            raise ValueError(f'unknown search option(s): {unknown}')
+        return replace(self, **kw)
+
+
+@dataclass
+class SearchStats:
+    children_simulated: int = 0       # candidates that passed the torque check
+    candidates: int = 0               # node-action pairs considered
+    nodes_per_depth: List[int] = field(default_factory=list)  # kept
+    depth_reached: int = 0
+    wall_time: float = 0.0            # s
+
+    @property
+    def simulations_per_second(self) -> float:
+        return self.children_simulated / max(self.wall_time, 1e-9)
+
+
+@dataclass
+class SearchResult:
+    """The path from the root to the best leaf (or the goal).
+
+    Knots: ``t`` (k+1,), ``q``, ``dq`` (k+1, n); ``tau`` (k, n) the torque
+    held over each segment (0 on passive joints); ``v`` (k, p) the commanded
+    task accelerations. ``level`` is the goal level of the last knot.
+    """
+    found: bool
+    level: int
+    message: str
+    stop_reason: str   # goal | depth_limit | no_children | timeout | cancelled
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    v: np.ndarray
+    stats: SearchStats
+    options: SearchOptions
+    winding: np.ndarray           # (n,) largest |q_i| along the path, rad
+    goal_error: float             # |theta_com - pi| at the last knot, rad
+
+    @property
+    def level_name(self) -> str:
+        return LEVEL_NAMES[self.level]
+
+
+def _action_offsets(opts: SearchOptions) -> np.ndarray:
+    """(N^p, p) grid of task accelerations (relative, or absolute if fixed)."""
+    axes = [np.linspace(-h, h, opts.actions_per_dim) if opts.actions_per_dim > 1
+            else np.zeros(1) for h in opts.action_half_width]
+    return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing='ij')], 1)
+
+
+def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, e_goal):
+    """Algorithm 2's distance (B,): lower is closer to the goal."""
+    n = p.n
+    energy = kernels.energy_batch(p, q, dq)
+    cost = opts.energy_weight * np.abs(energy - e_goal) / e_goal
+    if n > 1:
+        # joints nearer the base weigh more: n-1, n-2, ..., 1 (normalized)
+        w = np.arange(n - 1, 0, -1, dtype=float)
+        w /= w.sum()
+        cost = cost + opts.posture_weight * (np.abs(q[:, 1:]) @ w) / np.pi
+    return cost
+
+
+def prune(rng, cost, keep: int, alpha: float) -> np.ndarray:
+    """Algorithm 2: indices of the ``keep`` leaves to keep.
+
+    H in [0, 1] is the cost normalized (1 = closest); leaves are ranked by
+    (alpha * H / 2 + (1 - alpha)) * U, U ~ Uniform(0, 1), best first.
+    """
+    lo, hi = cost.min(), cost.max()
+    H = 1.0 - (cost - lo) / (hi - lo) if hi > lo else np.ones_like(cost)
+    key = (alpha * H / 2.0 + (1.0 - alpha)) * rng.uniform(size=cost.size)
+    return np.argpartition(-key, keep - 1)[:keep]
+
+
+def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
+           params: Optional[kernels.ChainParams] = None,
+           should_stop=None) -> SearchResult:
+    """Run Algorithm 1 from (q0, dq0); same seed, same result.
+
+    ``should_stop()`` (optional) is polled once per depth to cancel.
+    """
+    opts.validate()
+    t_start = time.perf_counter()
+    p = params or kernels.chain_params(robot)
+    point, coords = PLANNING_TASKS[opts.task]
+    if len(coords) > robot.actuated.size:
+        raise ValueError(f'task: {opts.task} has {len(coords)} coordinates but '
+                         f'{robot.pattern} only {robot.actuated.size} '
+                         f'actuator(s): the rank condition (5) cannot hold')
+    rng = np.random.default_rng(seed)
+    n = robot.n
+    limits = (1.0 - opts.torque_margin) * p.torque_limits
+    lower, upper = -p.position_limits.copy(), p.position_limits.copy()
+    if opts.whirl_limit or opts.goal.level >= 2:
+        wl, wu = whirl_bounds(n)
+        lower, upper = np.maximum(lower, wl), np.minimum(upper, wu)
+    offsets = _action_offsets(opts)
+    B = opts.leaves_per_depth
+    e_goal = kernels.upright_energy(p)
+    r_straight = robot.straight_com_radius()
+    stats = SearchStats()
+
+    q = np.asarray(q0, dtype=float)[None, :].copy()
+    dq = np.asarray(dq0, dtype=float)[None, :].copy()
+    winding = np.abs(q)
+    # tree[d] = (parent index, tau (n,), v (p,), q, dq, winding) of kept nodes
+    tree = []
+    best = None
+    message, reason = '', ''
+    for depth in range(1, opts.depth_limit + 1):
+        if time.perf_counter() - t_start > opts.max_time:
+            message = (f'timed out after {opts.max_time:.1f} s at depth '
+                       f'{depth - 1}')
+            reason = 'timeout'
+            break
+        if should_stop is not None and should_stop():
+            message, reason = 'cancelled', 'cancelled'
+            break
+        maps = kernels.node_maps(p, q, dq, point=point, coords=coords,
+                                 law=opts.law, damping=opts.damping)
+        if opts.action_grid == 'least_torque':
+            v = maps.least_torque_actions()[:, None, :] + offsets[None]
+        else:
+            v = np.broadcast_to(offsets, (q.shape[0],) + offsets.shape)
+        tau_a = np.einsum('blp,bap->bal', maps.G, v) + maps.g[:, None, :]
+        feasible = np.all(np.abs(tau_a) <= limits, axis=2)
+        stats.candidates += feasible.size
+        parent, action = np.nonzero(feasible)
+        stats.children_simulated += parent.size
+        tau = np.zeros((parent.size, n))
+        tau[:, p.actuated] = tau_a[parent, action]
+        q_new, dq_new, ok = kernels.simulate_batch(
+            p, q[parent], dq[parent], tau, duration=opts.step_duration,
+            substep=opts.substep, lower=lower, upper=upper,
+            max_speed=opts.max_joint_speed or np.inf)
+        keep = np.nonzero(ok)[0]
+        if keep.size == 0:
+            message = f'no feasible child at depth {depth}: NO PATH'
+            reason = 'no_children'
+            break
+        parent, action, tau = parent[keep], action[keep], tau[keep]
+        q_new, dq_new = q_new[keep], dq_new[keep]
+        v_new = v[parent, action]
+        wind_new = np.maximum(winding[parent], np.abs(q_new))
+        y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
+                                               ('angle', 'radius'))
+        levels = goal_levels(opts.goal, y[:, 0], y[:, 1], r_straight, q_new,
+                             dq_new, wind_new)
+        reached = np.nonzero(levels >= opts.goal.level)[0]
+        cost = metric(p, opts, q_new, dq_new, e_goal)
+        stats.depth_reached = depth
+        if reached.size:
+            err = np.abs(wrap(y[reached, 0] - np.pi))
+            order = np.lexsort((err, -levels[reached]))
+            pick = reached[order[0]]
+            tree.append((parent[[pick]], tau[[pick]], v_new[[pick]],
+                         q_new[[pick]], dq_new[[pick]], wind_new[[pick]]))
+            stats.nodes_per_depth.append(1)
+            best = 0
+            message = (f'reached goal level {int(levels[pick])} '
+                       f'({LEVEL_NAMES[int(levels[pick])]}) at depth {depth}')
+            reason = 'goal'
+            break
+        if keep.size > B:
+            sel = prune(rng, cost, B, opts.pruning_alpha)
+        else:
+            sel = np.arange(keep.size)
+        tree.append((parent[sel], tau[sel], v_new[sel], q_new[sel],
+                     dq_new[sel], wind_new[sel]))
+        stats.nodes_per_depth.append(sel.size)
+        best = int(np.argmin(cost[sel]))
+        q, dq, winding = q_new[sel], dq_new[sel], wind_new[sel]
+    else:
+        message = f'depth limit {opts.depth_limit} reached without the goal'
+        reason = 'depth_limit'
+    stats.wall_time = time.perf_counter() - t_start
+    return _path(robot, p, opts, tree, best, np.asarray(q0, float),
+                 np.asarray(dq0, float), stats, message, reason, r_straight)
+
+
+def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
+          r_straight):
+    """Walk parents back from ``leaf`` at the last depth to the root."""
+    n, pdim = robot.n, opts.task_dim
+    qs, dqs, taus, vs = [], [], [], []
+    idx = leaf
+    for parent, tau, v, q, dq, _ in reversed(tree):
+        qs.append(q[idx])
+        dqs.append(dq[idx])
+        taus.append(tau[idx])
+        vs.append(v[idx])
+        idx = parent[idx]
+    qs.append(q0)
+    dqs.append(dq0)
+    Q = np.array(qs[::-1]).reshape(-1, n)
+    V = np.array(dqs[::-1]).reshape(-1, n)
+    T = np.array(taus[::-1]).reshape(-1, n)
+    A = np.array(vs[::-1]).reshape(-1, pdim)
+    winding = np.max(np.abs(Q), axis=0)
+    y, _, _, _ = kernels.point_polar_batch(p, Q[-1:], V[-1:], 'com',
+                                           ('angle', 'radius'))
+    level = int(goal_levels(opts.goal, y[:, 0], y[:, 1], r_straight,
+                            Q[-1:], V[-1:], winding[None])[0])
+    found = level >= opts.goal.level
+    t = np.arange(Q.shape[0]) * opts.step_duration
+    return SearchResult(found=found, level=level, message=message,
+                        stop_reason=reason, t=t, q=Q,
+                        dq=V, tau=T, v=A, stats=stats, options=opts,
+                        winding=winding,
+                        goal_error=float(abs(wrap(y[0, 0] - np.pi))))
