@@ -147,16 +147,29 @@ def cmd_changed_packages(venv: str, stamp: str, key: str) -> int:
         recorded = json.loads(Path(stamp).read_text())
     except (OSError, ValueError):
         recorded = {}
-    marker_dir = Path(venv) / 'share' / 'ament_index' / 'resource_index' / 'packages'
     current = {}
     changed = []
     for name, build_type, path in source_packages():
         current[name] = _package_hash(build_type, path, key)
-        if recorded.get(name) != current[name] or not (marker_dir / name).exists():
+        entry = recorded.get(name)
+        if not isinstance(entry, dict) or entry.get('hash') != current[name]:
             changed.append(name)
+        elif not all((Path(venv) / rel).exists() for rel in entry.get('installed', [])):
+            changed.append(name)  # something that was installed has been removed since
     _write_if_changed(Path(stamp + '.pending'), json.dumps(current, indent=1, sort_keys=True))
     print(' '.join(changed))
     return 0
+
+
+def _installed_files(venv: str, name: str) -> list[str]:
+    """Paths (relative to the prefix) whose absence means the package must be rebuilt."""
+    prefix = Path(venv)
+    files = [prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / name,
+             prefix / 'share' / name / 'package.xml']
+    lib_dir = prefix / 'lib' / name  # executables of ament_python packages
+    if lib_dir.is_dir():
+        files += sorted(p for p in lib_dir.iterdir() if p.is_file())
+    return [str(p.relative_to(prefix)) for p in files if p.exists()]
 
 
 def cmd_record_packages(venv: str, stamp: str, key: str, *names: str) -> int:
@@ -166,7 +179,7 @@ def cmd_record_packages(venv: str, stamp: str, key: str, *names: str) -> int:
         recorded = {}
     pending = json.loads(Path(stamp + '.pending').read_text())
     for name in names:
-        recorded[name] = pending[name]
+        recorded[name] = {'hash': pending[name], 'installed': _installed_files(venv, name)}
     Path(stamp).write_text(json.dumps(recorded, indent=1, sort_keys=True))
     return 0
 
