@@ -176,12 +176,11 @@ def node_maps(p: ChainParams, q, dq, *, point='com', coords=('angle', 'radius'),
         Minv = np.linalg.inv(M)
         A = J @ Minv[:, :, A_]                                  # (B, p, l)
         b = drift - (J @ (Minv @ bias[..., None]))[..., 0]      # (B, p)
-        G, sigma = _damped_right_pinv(A, damping)
-        # rank(A) = rank(Jbar) since Mbar is invertible; report Jbar's margin
+        G, _ = _damped_right_pinv(A, damping)
         g = -(G @ b[..., None])[..., 0]
-        if P.size:
-            Jbar = _jbar(M, J, P, A_)
-            sigma = np.linalg.svd(Jbar, compute_uv=False)[:, -1]
+        # rank(A) = rank(Jbar) since Mbar is invertible; report Jbar's margin
+        Jbar = _jbar(M, J, P, A_) if P.size else J[:, :, A_]
+        sigma = np.linalg.svd(Jbar, compute_uv=False)[:, -1]
         return NodeMaps(G, g, y, dy, sigma)
     if law != 'min_norm':
         raise ValueError(f'law: unknown {law!r}')

@@ -50,7 +50,7 @@ class SearchOptions:
     branching: float = 2.0              # K: B = K * N^p when nodes_per_depth=0
     nodes_per_depth: int = 0            # B, leaves kept per depth (0: K N^p)
     step_duration: float = 0.15         # dT, s, torque held per action
-    substep: float = 0.01               # s, RK4 step inside dT
+    substep: float = 0.005              # s, RK4 step inside dT
     law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
     action_grid: str = 'least_torque'   # 'least_torque' (centred) | 'fixed'
     action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
@@ -62,13 +62,15 @@ class SearchOptions:
     whirl_limit: bool = False           # hard |q_i| <= pi (i>=2) at substeps
     max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
     max_time: float = 60.0              # s of wall time, then give up
+    goal_headroom: float = 0.5          # search for theta_tol * (1 - this)
     goal: GoalSpec = field(default_factory=GoalSpec)
 
     @classmethod
     def paper_literal(cls, **kw) -> 'SearchOptions':
         """The paper's settings as printed: fixed grid, minimum-norm law."""
-        base = dict(action_grid='fixed', law='min_norm',
-                    action_half_width=(20.0, 10.0), torque_margin=0.0)
+        base = dict(action_grid='fixed', law='min_norm', substep=0.01,
+                    action_half_width=(20.0, 10.0), torque_margin=0.0,
+                    goal_headroom=0.0)
         base.update(kw)
         return cls(**base)
 
@@ -118,6 +120,9 @@ class SearchOptions:
         if not (np.isfinite(self.torque_margin)
                 and 0 <= self.torque_margin < 1):
             bad('torque_margin', 'must be in [0, 1)')
+        if not (np.isfinite(self.goal_headroom)
+                and 0 <= self.goal_headroom < 1):
+            bad('goal_headroom', 'must be in [0, 1)')
         for name in ('damping', 'energy_weight', 'posture_weight',
                      'max_joint_speed'):
             x = getattr(self, name)
@@ -239,6 +244,10 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     e_goal = kernels.upright_energy(p)
     r_straight = robot.straight_com_radius()
     stats = SearchStats()
+    # Aim inside the goal, so that a controller tracking the plan with a small
+    # error still reaches the goal itself.
+    aim = replace(opts.goal, theta_tolerance=opts.goal.theta_tolerance
+                  * (1.0 - opts.goal_headroom))
 
     q = np.asarray(q0, dtype=float)[None, :].copy()
     dq = np.asarray(dq0, dtype=float)[None, :].copy()
@@ -284,7 +293,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         wind_new = np.maximum(winding[parent], np.abs(q_new))
         y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
                                                ('angle', 'radius'))
-        levels = goal_levels(opts.goal, y[:, 0], y[:, 1], r_straight, q_new,
+        levels = goal_levels(aim, y[:, 0], y[:, 1], r_straight, q_new,
                              dq_new, wind_new)
         reached = np.nonzero(levels >= opts.goal.level)[0]
         cost = metric(p, opts, q_new, dq_new, e_goal)

@@ -1,0 +1,127 @@
+"""The planner's batch kernels agree with the Pinocchio reference."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from tspfl_controller.pfl import pfl_map
+from tspfl_controller.task_space import make_task_space
+from tspfl_planner import kernels
+from tspfl_sim.dynamics import rk4_step, split_dynamics, total_energy
+from tspfl_sim.model import Robot
+
+PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
+
+
+def random_states(robot, rng, count=40):
+    q = rng.uniform(-np.pi, np.pi, (count, robot.n))
+    dq = rng.normal(0.0, 3.0, (count, robot.n))
+    return q, dq
+
+
+@pytest.mark.parametrize('pattern', PATTERNS)
+def test_dynamics_match_pinocchio(pattern):
+    rng = np.random.default_rng(1)
+    robot = Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, len(pattern)),
+                               length=rng.uniform(0.1, 0.5, len(pattern)))
+    p = kernels.chain_params(robot)
+    q, dq = random_states(robot, rng)
+    tau = np.zeros_like(q)
+    tau[:, robot.actuated] = rng.normal(0, 2, (len(q), robot.actuated.size))
+    M, bias = kernels.dynamics_batch(p, q, dq)
+    ddq = kernels.forward_dynamics_batch(p, q, dq, tau)
+    energy = kernels.energy_batch(p, q, dq)
+    for b in range(len(q)):
+        ref = split_dynamics(robot, q[b], dq[b])
+        np.testing.assert_allclose(M[b], ref.M, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(bias[b], ref.h + ref.phi, rtol=0,
+                                   atol=1e-10)
+        np.testing.assert_allclose(
+            ddq[b], pin.aba(robot.model, robot.data, q[b], dq[b], tau[b]),
+            rtol=1e-9, atol=1e-9)
+        assert energy[b] == pytest.approx(total_energy(robot, q[b], dq[b]),
+                                          abs=1e-10)
+
+
+@pytest.mark.parametrize('pattern', ['PAAAA', 'PAPAA', 'AAAAA', 'PAPAP'])
+@pytest.mark.parametrize('law,null_space', [('min_norm', 'none'),
+                                            ('min_torque', 'min_torque')])
+def test_node_maps_match_reference_law(pattern, law, null_space):
+    """The batched law equals tspfl_controller.pfl at random states (the
+    closed-form least-torque law equals Theorem 2 with the least-torque
+    null-space term)."""
+    rng = np.random.default_rng(2)
+    robot = Robot.from_pattern(pattern)
+    p = kernels.chain_params(robot)
+    task = make_task_space('com_polar')
+    q, dq = random_states(robot, rng)
+    maps = kernels.node_maps(p, q, dq, law=law, damping=0.0)
+    for b in range(len(q)):
+        ref = pfl_map(robot, q[b], dq[b], task, null_space=null_space)
+        if not ref.rank_ok:
+            continue
+        scale = max(1.0, np.abs(ref.G).max())
+        np.testing.assert_allclose(maps.G[b], ref.G, rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(maps.g[b], ref.g, rtol=0,
+                                   atol=1e-8 * max(1.0, np.abs(ref.g).max()))
+        np.testing.assert_allclose(maps.y[b], ref.task.y, atol=1e-12)
+        assert maps.sigma_min[b] == pytest.approx(ref.sigma_min, rel=1e-6)
+
+
+def test_least_torque_action_is_natural_motion():
+    """With the least-torque law, the action of least torque needs zero
+    torque: it is the chain's own task acceleration."""
+    rng = np.random.default_rng(3)
+    robot = Robot.from_pattern('PAAAA')
+    p = kernels.chain_params(robot)
+    q, dq = random_states(robot, rng, 10)
+    maps = kernels.node_maps(p, q, dq, damping=0.0)
+    v = maps.least_torque_actions()
+    tau = np.einsum('blp,bp->bl', maps.G, v) + maps.g
+    np.testing.assert_allclose(tau, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP'])
+def test_batch_rk4_matches_pinocchio_rk4(pattern):
+    rng = np.random.default_rng(4)
+    robot = Robot.from_pattern(pattern)
+    p = kernels.chain_params(robot)
+    q, dq = random_states(robot, rng, 6)
+    tau = np.zeros_like(q)
+    tau[:, robot.actuated] = rng.uniform(-2, 2, (len(q), robot.actuated.size))
+    q1, dq1, ok = kernels.simulate_batch(p, q, dq, tau, duration=0.15,
+                                         substep=0.01)
+    assert ok.all()
+    for b in range(len(q)):
+        qq, vv = q[b].copy(), dq[b].copy()
+        for _ in range(15):
+            qq, vv = rk4_step(robot, qq, vv, tau[b], 0.01)
+        np.testing.assert_allclose(q1[b], qq, atol=1e-11)
+        np.testing.assert_allclose(dq1[b], vv, atol=1e-10)
+    dense_q, dense_dq = kernels.simulate_dense(p, q[0], dq[0], tau[0],
+                                               duration=0.15, substep=0.01)
+    assert dense_q.shape == (16, robot.n)
+    np.testing.assert_array_equal(dense_q[-1], q1[0])
+    np.testing.assert_array_equal(dense_dq[-1], dq1[0])
+
+
+def test_constraints_checked_at_every_substep():
+    """A child that crosses a bound inside the step and comes back is still
+    refused: bounds are checked at substeps, not only at the end."""
+    robot = Robot.from_pattern('PA')
+    p = kernels.chain_params(robot)
+    # from q1 = 0.3 rad at 1.5 rad/s the pendulum rises to about 0.39 rad
+    # and swings back to about -0.14 rad within 0.8 s
+    q = np.array([[0.3, 0.0]])
+    dq = np.array([[1.5, 0.0]])
+    tau = np.zeros((1, 2))
+    q_end, _, ok_free = kernels.simulate_batch(p, q, dq, tau, duration=0.8,
+                                               substep=0.01)
+    assert ok_free[0] and abs(q_end[0, 0]) < 0.35
+    _, _, ok = kernels.simulate_batch(p, q, dq, tau, duration=0.8,
+                                      substep=0.01, lower=[-0.35, -9.0],
+                                      upper=[0.35, 9.0])
+    assert not ok[0]
+    _, _, ok = kernels.simulate_batch(p, q, dq * 10, tau, duration=0.05,
+                                      substep=0.01, max_speed=5.0)
+    assert not ok[0]

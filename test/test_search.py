@@ -1,0 +1,179 @@
+"""Algorithm 1 and 2: options, pruning, reproducibility, torque limits, goal
+levels, and the verification of the plans it returns."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from tspfl_controller.task_space import make_task_space
+from tspfl_planner.goals import GoalSpec, goal_levels
+from tspfl_planner.plan import densify
+from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_NONE, ERROR_TIMEOUT,
+                                    plan_swing_up)
+from tspfl_planner.search import SearchOptions, prune, search
+from tspfl_planner.verify import verify_segments
+from tspfl_sim.dynamics import rk4_step
+from tspfl_sim.model import Robot
+
+SMALL = SearchOptions(actions_per_dim=5, depth_limit=6, nodes_per_depth=40)
+
+
+@pytest.mark.parametrize('field,value', [
+    ('depth_limit', 10 ** 9), ('depth_limit', 0), ('actions_per_dim', 0),
+    ('nodes_per_depth', -1), ('step_duration', 0.0),
+    ('step_duration', float('nan')), ('pruning_alpha', 0.0),
+    ('torque_margin', 1.0), ('substep', 1.0), ('law', 'fastest'),
+    ('action_grid', 'random'), ('task', 'collocated'),
+    ('action_half_width', (1.0,)), ('max_time', -1.0),
+])
+def test_absurd_options_are_refused_by_name(field, value):
+    with pytest.raises(ValueError, match=field):
+        SearchOptions().with_overrides(**{field: value}).validate()
+
+
+def test_unknown_option_is_refused():
+    with pytest.raises(ValueError, match='bogus'):
+        SearchOptions().with_overrides(bogus=1)
+
+
+def test_paper_defaults_cost():
+    """The paper's N = 11, K = 2, p = 2 give B = 242 leaves and 29,282
+    children per depth (1.9 million over D = 65)."""
+    o = SearchOptions.paper_literal()
+    assert o.leaves_per_depth == 242
+    assert o.leaves_per_depth * o.actions_per_dim ** o.task_dim == 29282
+    assert 65 * 29282 == pytest.approx(1.9e6, rel=0.01)
+
+
+def test_pruning_keeps_b_and_prefers_the_closest():
+    rng = np.random.default_rng(0)
+    cost = np.linspace(0.0, 1.0, 1000)
+    kept = prune(rng, cost, 100, alpha=1.0)
+    assert kept.size == 100 and np.unique(kept).size == 100
+    # alpha = 1: key = H/2 * U, biased toward low cost
+    assert np.mean(cost[kept]) < 0.4
+    # small alpha: nearly uniform, the kept set spans the range
+    kept = prune(rng, cost, 100, alpha=0.05)
+    assert 0.35 < np.mean(cost[kept]) < 0.65
+
+
+def test_same_seed_same_plan_other_seed_other_plan():
+    robot = Robot.from_pattern('PAAAA')
+    z = np.zeros(robot.n)
+    a = search(robot, z, z, SMALL, seed=7)
+    b = search(robot, z, z, SMALL, seed=7)
+    c = search(robot, z, z, SMALL, seed=8)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert not np.array_equal(a.q, c.q)
+
+
+@pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP'])
+def test_torques_within_margin_and_zero_on_passive(pattern):
+    robot = Robot.from_pattern(pattern)
+    z = np.zeros(robot.n)
+    task = 'com_polar' if robot.actuated.size >= 2 else 'theta_com'
+    opts = SMALL.with_overrides(task=task, torque_margin=0.25,
+                                action_half_width=(1.5, 1.0)[:1 if task ==
+                                                            'theta_com' else 2])
+    res = search(robot, z, z, opts, seed=1)
+    assert res.tau.shape == (opts.depth_limit, robot.n)
+    assert np.all(res.tau[:, robot.passive] == 0.0)
+    lim = 0.75 * robot.torque_limits[robot.actuated]
+    assert np.all(np.abs(res.tau[:, robot.actuated]) <= lim + 1e-12)
+    # the chain moved: the centred grid does not sit at rest
+    assert np.abs(res.q[-1]).max() > 1e-3
+
+
+def test_fixed_grid_from_rest_cannot_move():
+    """CALIBRATION.md: from exact rest, a fixed grid leaves almost nothing
+    within the torque limit, and what passes barely moves the chain."""
+    robot = Robot.from_pattern('PAAAA')
+    z = np.zeros(robot.n)
+    lit = SearchOptions.paper_literal(depth_limit=3)
+    res = search(robot, z, z, lit, seed=0)
+    ok = res.stats.children_simulated / max(res.stats.candidates, 1)
+    assert ok < 0.2
+
+
+def test_segments_reproduce_knots_with_pinocchio():
+    robot = Robot.from_pattern('PAAAA')
+    z = np.zeros(robot.n)
+    res = search(robot, z, z, SMALL.with_overrides(depth_limit=10), seed=3)
+    plan = densify(robot, res)
+    report = verify_segments(robot, plan, fine_step=1e-3, tolerance=1e-4)
+    assert report.ok, report.message
+    # and a corrupted knot is caught
+    res.q[5, 2] += 1e-2
+    bad = verify_segments(robot, densify(robot, res), tolerance=1e-4)
+    assert not bad.ok and bad.worst_segment in (4, 5)
+
+
+def test_dense_plan_is_consistent():
+    robot = Robot.from_pattern('PAAAA')
+    z = np.zeros(robot.n)
+    res = search(robot, z, z, SMALL, seed=2)
+    plan = densify(robot, res)
+    tr = plan.trajectory
+    np.testing.assert_array_equal(tr.q[plan.knots], res.q)
+    # y, y', y'' at the samples are those of the reference task space, with
+    # q'' from Pinocchio's forward dynamics under the held torque
+    task = make_task_space('com_polar')
+    for k in (0, 7, 29, 30, 100, tr.t.size - 2):
+        ts = task.evaluate(robot, tr.q[k], tr.dq[k])
+        ddq = pin.aba(robot.model, robot.data, tr.q[k], tr.dq[k], tr.tau[k])
+        np.testing.assert_allclose(tr.y[k], ts.y, atol=1e-12)
+        np.testing.assert_allclose(tr.dy[k], ts.dy, atol=1e-11)
+        np.testing.assert_allclose(tr.ddq[k], ddq, atol=1e-9)
+        np.testing.assert_allclose(tr.ddy[k], ts.J @ ddq + ts.drift,
+                                   atol=1e-9)
+    dt = np.diff(tr.t)
+    # the held torque reproduces the next dense sample (Pinocchio RK4)
+    k = 17
+    q1, dq1 = rk4_step(robot, tr.q[k], tr.dq[k], tr.tau[k], dt[k])
+    np.testing.assert_allclose(q1, tr.q[k + 1], atol=1e-9)
+
+
+def test_goal_levels():
+    g = GoalSpec()
+    n = 5
+    up = np.zeros((1, n))
+    up[0, 0] = np.pi
+    zero = np.zeros((1, n))
+    r = 0.5
+    assert goal_levels(g, [np.pi], [r], r, up, zero, np.abs(up))[0] == 3
+    # crumpled: COM above the pivot but r_com small
+    assert goal_levels(g, [np.pi], [0.2], r, up, zero, np.abs(up))[0] == 0
+    # wound: a joint went round once along the way
+    wind = np.abs(up).copy()
+    wind[0, 3] = 2 * np.pi
+    assert goal_levels(g, [np.pi], [r], r, up, zero, wind)[0] == 1
+    # bent or fast: level 2, not 3
+    bent = up.copy()
+    bent[0, 2] = 0.5
+    assert goal_levels(g, [np.pi], [r], r, bent, zero, np.abs(bent))[0] == 2
+    fast = np.full((1, n), 2.0)
+    assert goal_levels(g, [np.pi], [r], r, up, fast, np.abs(up))[0] == 2
+    # angle wrap: -pi is upright too
+    assert goal_levels(g, [-np.pi + 0.01], [r], r, up, zero, np.abs(up))[0] == 3
+
+
+def test_outcome_codes_for_no_plan_and_timeout():
+    robot = Robot.from_pattern('PAAAA')
+    z = np.zeros(robot.n)
+    out = plan_swing_up(robot, z, z, SMALL, seed=0)
+    assert not out.success and out.code == ERROR_NO_PLAN
+    assert out.plan is not None and out.level == 0
+    slow = SearchOptions(max_time=0.05, depth_limit=1000)
+    out = plan_swing_up(robot, z, z, slow, seed=0)
+    assert not out.success and out.code == ERROR_TIMEOUT
+    assert 'timed out' in out.message
+    assert ERROR_NONE == 0
+
+
+def test_start_state_validation():
+    robot = Robot.from_pattern('PAAAA')
+    with pytest.raises(ValueError, match='start_position'):
+        plan_swing_up(robot, [0.0] * 3, [], SMALL, seed=0)
+    with pytest.raises(ValueError, match='start_velocity'):
+        plan_swing_up(robot, [], [0, 0, float('nan'), 0, 0], SMALL, seed=0)
