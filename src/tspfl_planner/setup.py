@@ -25,7 +25,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         # Node executables, installed to <prefix>/lib/tspfl_planner/<name> (setup.cfg) so that
-        # 'ros2 run tspfl_planner <name>' finds them. None exist yet.
-        'console_scripts': [],
+        # 'ros2 run tspfl_planner <name>' finds them.
+        'console_scripts': [
+            'planner_node = tspfl_planner.planner_node:main',
+            'plan_client = tspfl_planner.plan_client:main',
+        ],
     },
 )

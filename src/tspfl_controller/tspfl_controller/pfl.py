@@ -33,13 +33,15 @@ them for a whole grid of actions at the cost of a matrix product.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+import pinocchio as pin
 
-from tspfl_controller.task_space import TaskSpace, TaskState, wrap_angle
-from tspfl_sim.dynamics import split_dynamics
+from tspfl_controller.task_space import TaskSpace, TaskState, task_error
+from tspfl_sim.dynamics import check_state
 from tspfl_sim.model import Robot
 
 #: Null-space choices for Theorem 2.
@@ -54,21 +56,35 @@ class PflMap:
     """The law at one state, affine in the task acceleration v (p,).
 
     q2''(v) = Q v + c (l,), tau_A(v) = G v + g (l,), q1''(v) = P v + e (m,).
-    ``sigma_min`` is the smallest singular value of Jbar; ``rank_ok`` is
-    whether it clears the threshold (condition 5). With rank loss and no
-    damping the map uses an SVD-truncated pseudo-inverse: y'' = v then does
-    NOT hold, and callers must act on ``rank_ok``.
+    ``Jbar`` (p x l) is the reduced task Jacobian of (3); ``sigma_min`` its
+    smallest singular value; ``rank_ok`` whether that clears the threshold
+    (condition 5). With rank loss and no damping the map uses an
+    SVD-truncated pseudo-inverse: y'' = v then does NOT hold, and callers
+    must act on ``rank_ok``.
     """
     robot: Robot
     Q: np.ndarray
     c: np.ndarray
     G: np.ndarray
     g: np.ndarray
-    P: np.ndarray
-    e: np.ndarray
     task: TaskState
     sigma_min: float
     rank_ok: bool
+    Jbar: np.ndarray
+    X: Optional[np.ndarray] = None   # [K | k] = M11^-1 [M12 | h1 + phi1]
+
+    @property
+    def P(self) -> np.ndarray:
+        """(m x p): q1''(v) = P v + e, from (6): q1'' = -K q2'' - k."""
+        if self.X is None:
+            return np.zeros((0, self.Q.shape[1]))
+        return -self.X[:, :-1] @ self.Q
+
+    @property
+    def e(self) -> np.ndarray:
+        if self.X is None:
+            return np.zeros(0)
+        return -(self.X[:, :-1] @ self.c + self.X[:, -1])
 
     def ddq2(self, v) -> np.ndarray:
         return self.Q @ v + self.c
@@ -78,9 +94,13 @@ class PflMap:
         return self.G @ v + self.g
 
     def ddq(self, v) -> np.ndarray:
-        out = np.zeros(self.robot.n)
-        out[self.robot.actuated] = self.Q @ v + self.c
-        out[self.robot.passive] = self.P @ v + self.e
+        """(n,) all joint accelerations for task acceleration v."""
+        out = np.empty(self.robot.n)
+        ddq2 = self.Q @ v + self.c
+        out[self.robot.actuated] = ddq2
+        if self.X is not None:
+            X = self.X
+            out[self.robot.passive] = -(X[:, :-1] @ ddq2 + X[:, -1])   # (6)
         return out
 
     def least_torque_action(self) -> np.ndarray:
@@ -88,19 +108,74 @@ class PflMap:
         return -np.linalg.lstsq(self.G, self.g, rcond=None)[0]
 
 
-def _right_pinv(A: np.ndarray, damping: float, threshold: float):
-    """Right pseudo-inverse A^T (A A^T + damping^2 I)^-1, and sigma_min(A)."""
-    sv = np.linalg.svd(A, compute_uv=False)
-    # rank(A) = rows is impossible with more rows (task coordinates) than
-    # columns (actuators): sigma_min is then 0.
-    sigma_min = float(sv[-1]) if A.shape[0] <= A.shape[1] else 0.0
-    if damping > 0.0:
-        AAt = A @ A.T + damping ** 2 * np.eye(A.shape[0])
-        return A.T @ np.linalg.inv(AAt), sigma_min
-    if sigma_min < threshold:
-        rcond = threshold / max(float(sv[0]), 1e-300)
-        return np.linalg.pinv(A, rcond=rcond), sigma_min
-    return A.T @ np.linalg.inv(A @ A.T), sigma_min
+# Jbar is handled by the closed-form path below when p <= 2 and
+# sigma_min^2 / sigma_max^2 >= this (condition number <= 1e3): the normal
+# equations then lose at most ~1e-10 relative. Anything else (p > 2, rank
+# loss, worse conditioning) goes through the SVD.
+_CLOSED_FORM_MIN_RATIO2 = 1e-6
+
+
+def _eliminate_passive(robot: Robot, M, b, J, drift):
+    """Substitute (6) into y'' and into (2).
+
+    Returns Jbar (p x l), w0 (p,), Mbar (l x l), bbar (l,) and
+    X = [K | k] = M11^-1 [M12 | h1 + phi1] (m x (l+1); None without passive
+    joints), where b = h + phi and w = v + w0:
+
+        Jbar = J2 - J1 K,   w0 = -J'q' + J1 k
+        Mbar = M22 - M21 K, bbar = b2 - M21 k
+
+    One (p + n) x (n + 1) array holds [J | J'q'] over [M | b], columns and
+    the M rows reordered passive first; a single product then eliminates
+    the passive columns from every row (few small numpy calls: this runs on
+    every law evaluation).
+    """
+    P = robot.passive
+    if not P.size:
+        return J, -drift, M, b, None
+    m, n, p = P.size, robot.n, J.shape[0]
+    perm = robot.passive_first
+    aug = np.empty((p + n, n + 1))
+    aug[:p, :n] = J.take(perm, 1)
+    aug[:p, n] = drift
+    aug[p:, :n] = M.take(perm, 0).take(perm, 1)
+    aug[p:, n] = b.take(perm)
+    if m == 1:
+        X = aug[p:p + 1, 1:] / aug[p, 0]
+    else:
+        X = np.linalg.solve(aug[p:p + m, :m], aug[p:p + m, m:])
+    R = aug[:, m:] - aug[:, :m] @ X      # passive rows of M become 0 here
+    return R[:p, :-1], -R[:p, -1], R[p + m:, :-1], R[p + m:, -1], X
+
+
+def _gram_inverse(A, damping: float):
+    """((A A^T + damping^2 I)^-1, sigma_min(A)) in closed form, for A with
+    p <= 2 rows and at least as many columns, well conditioned
+    (sigma_min^2 / sigma_max^2 >= _CLOSED_FORM_MIN_RATIO2); None otherwise.
+
+    A^T (A A^T)^-1 is then the right Moore-Penrose inverse of (3), and
+    A^T (A A^T + damping^2 I)^-1 its damped version.
+    """
+    p, l = A.shape
+    lam2 = damping * damping
+    if p == 1 and l >= 1:
+        s2 = float(A[0] @ A[0])
+        if not s2 > 0.0:
+            return None
+        return np.array([[1.0 / (s2 + lam2)]]), math.sqrt(s2)
+    if p == 2 and l >= 2:
+        (a, b), (_, d) = (A @ A.T).tolist()
+        det = a * d - b * b
+        tr = a + d
+        if not det > _CLOSED_FORM_MIN_RATIO2 * tr * tr:
+            return None
+        smax2 = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - det, 0.0))
+        a += lam2
+        d += lam2
+        det_d = a * d - b * b
+        Gi = np.array([[d / det_d, -b / det_d], [-b / det_d, a / det_d]])
+        return Gi, math.sqrt(det / smax2)
+    return None
 
 
 def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
@@ -111,62 +186,131 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
 
     Args:
         null_space: 'none' (Theorem 1, minimum norm q2''), 'reference'
-            (Theorem 2 with ``alpha * (I - Jbar^+ Jbar) ddq2_ref``), or
-            'min_torque' (Theorem 2 with the null-space term that minimises
-            |tau| for every v; y'' = v still holds).
+            (Theorem 2, eq. 11 literally: ``alpha * (I - Jbar^+ Jbar)
+            ddq2_ref`` with the same Jbar^+ as the task term, damped if
+            ``damping`` > 0), or 'min_torque' (of all q2'' that give the
+            same y'' as the minimum-norm law, damped or not, the one of
+            least |tau|, for every v).
         ddq2_ref: (l,) rad/s^2, the lower-priority actuated-joint acceleration
             for 'reference'.
         alpha: weight of the null-space term for 'reference'.
         damping: lambda of the damped pseudo-inverse (0 = exact, eq. 3);
             > 0 keeps the law bounded near rank loss at the price of
-            |y'' - v| = O(lambda^2).
+            y'' - v = -lambda^2 (Jbar Jbar^T + lambda^2 I)^-1 w, i.e.
+            |y'' - v| <= lambda^2 / (sigma_min^2 + lambda^2) |w|. With
+            'reference' and damping, q2'' is the damped least-squares
+            solution about alpha ddq2_ref, so y'' also moves by up to
+            lambda^2 / (sigma_min^2 + lambda^2) |Jbar alpha ddq2_ref|.
         rank_threshold: sigma_min(Jbar) below this sets ``rank_ok = False``.
+
+    Numerics: for p <= 2 and a well-conditioned Jbar (condition number up
+    to 1e3) the pseudo-inverses are formed from closed-form 2 x 2 inverses
+    (cheap); p > 2, rank loss or worse conditioning go through the SVD,
+    which also gives the exact null-space basis used by 'min_torque' there.
     """
     if null_space not in NULL_SPACE_MODES:
         raise ValueError(f'null_space: unknown {null_space!r}; choose from '
                          f'{NULL_SPACE_MODES}')
-    dyn = split_dynamics(robot, q, dq)
-    ts = task.evaluate(robot, q, dq)
-    P_idx, A_idx = robot.passive, robot.actuated
-    J1, J2 = ts.J[:, P_idx], ts.J[:, A_idx]
-    l = A_idx.size
-    if P_idx.size:
-        M11inv = np.linalg.inv(dyn.M11)
-        K = M11inv @ dyn.M12                      # M11^-1 M12   (m x l)
-        k = M11inv @ (dyn.h1 + dyn.phi1)          # M11^-1 (h1 + phi1)
-        Jbar = J2 - J1 @ K
-        w0 = -ts.drift + J1 @ k
-        Mbar = dyn.M22 - dyn.M21 @ K
-        bbar = dyn.h2 + dyn.phi2 - dyn.M21 @ k
+    if not (math.isfinite(damping) and damping >= 0.0):
+        raise ValueError(f'damping: must be finite and >= 0, got {damping}')
+    q, dq = check_state(robot, q, dq)
+    model, data = robot.model, robot.data
+    # pin.crba returns M symmetrized from Python (tested on the pinned
+    # version: test_dynamics.py); nonLinearEffects is h + phi.
+    M = pin.crba(model, data, q)
+    b = pin.nonLinearEffects(model, data, q, dq)
+    ts = task.compute(robot, q, dq)             # q, dq checked above
+    Jbar, w0, Mbar, bbar, X = _eliminate_passive(robot, M, b, ts.J, ts.drift)
+    p, l = Jbar.shape
+    min_torque = null_space == 'min_torque' and l > p
+    Z = None
+    gram = _gram_inverse(Jbar, damping)
+    if gram is not None and gram[1] >= rank_threshold:
+        Gi, sigma_min = gram
+        if min_torque:
+            out = _least_torque_closed_form(robot, q, Jbar, Mbar, bbar, w0,
+                                            Gi, damping)
+            if out is not None:
+                return PflMap(robot=robot, Q=out[0], c=out[1], G=out[2],
+                              g=out[3], task=ts, sigma_min=sigma_min,
+                              rank_ok=True, Jbar=Jbar, X=X)
+        Q = Jbar.T @ Gi
     else:
-        K = np.zeros((0, l))
-        k = np.zeros(0)
-        Jbar, w0 = J2, -ts.drift
-        Mbar, bbar = dyn.M22, dyn.h2 + dyn.phi2
-    Jpinv, sigma_min = _right_pinv(Jbar, damping, rank_threshold)
-    # q2'' = Jpinv (v + w0) [+ null-space term]  ->  Q v + c
-    Q = Jpinv
-    c = Jpinv @ w0
-    if null_space != 'none' and l > ts.y.size:
-        N = np.eye(l) - Jpinv @ Jbar
-        if null_space == 'reference':
-            if ddq2_ref is None:
-                raise ValueError("ddq2_ref: needed for null_space='reference'")
-            ref = np.asarray(ddq2_ref, dtype=float)
-            if ref.shape != (l,) or not np.all(np.isfinite(ref)):
-                raise ValueError(f'ddq2_ref: need {l} finite values, got {ref}')
-            c = c + alpha * N @ ref
+        # SVD path. Z is an exact orthonormal basis of null(Jbar), empty
+        # when p >= l.
+        Uj, s, Vh = np.linalg.svd(Jbar)
+        k = min(p, l)
+        sigma_min = float(s[-1]) if p <= l else 0.0
+        if damping > 0.0:
+            inv_s = s / (s * s + damping * damping)
         else:
-            # z minimises |Mbar (Q v + c + N z) + bbar| for every v:
-            # z = -(Mbar N)^+ (Mbar (Q v + c) + bbar), so q2'' stays affine.
-            MN_pinv = np.linalg.pinv(Mbar @ N, rcond=1e-10)
-            Q = Q - N @ MN_pinv @ Mbar @ Q
-            c = c - N @ MN_pinv @ (Mbar @ c + bbar)
+            inv_s = np.zeros_like(s)
+            keep = s >= rank_threshold
+            inv_s[keep] = 1.0 / s[keep]
+        Q = (Vh[:k].T * inv_s) @ Uj[:, :k].T
+        Z = Vh[k:].T
+    # Theorem 1 (3): q2'' = Jbar^+ (v + w0) = Q v + c
+    c = Q @ w0
+    if null_space == 'reference' and l > p:
+        if ddq2_ref is None:
+            raise ValueError("ddq2_ref: needed for null_space='reference'")
+        ref = np.asarray(ddq2_ref, dtype=float)
+        if ref.shape != (l,) or not np.all(np.isfinite(ref)):
+            raise ValueError(f'ddq2_ref: need {l} finite values, got {ref}')
+        # (11): + alpha (I - Jbar^+ Jbar) ddq2_ref
+        c = c + alpha * (ref - Q @ (Jbar @ ref))
+    # (6) into (2): tau = Mbar q2'' + bbar
     G = Mbar @ Q
     g = Mbar @ c + bbar
-    return PflMap(robot=robot, Q=Q, c=c, G=G, g=g, P=-K @ Q, e=-(K @ c + k),
-                  task=ts, sigma_min=sigma_min,
-                  rank_ok=sigma_min >= rank_threshold)
+    if min_torque:
+        Q, c, G, g = _least_torque_lstsq(Jbar, Mbar, bbar, Q, c, G, g, Z)
+    return PflMap(robot=robot, Q=Q, c=c, G=G, g=g, task=ts,
+                  sigma_min=sigma_min, rank_ok=sigma_min >= rank_threshold,
+                  Jbar=Jbar, X=X)
+
+
+# Theorem 2 with the null-space term of least |tau|, for every v.
+#
+# q2'' may range over q2''_0(v) + null(Jbar) (q2''_0: the minimum-norm law)
+# without changing y''. Then tau = Mbar q2'' + bbar ranges over
+# tau_0(v) + Mbar null(Jbar), and Mbar null(Jbar) = null(H) with
+# H = Jbar Mbar^-1 (p x l). So the least |tau| is the minimum-norm solution
+# of H tau = Jbar q2''_0(v) + H bbar, tau = H^+ (Jbar q2''_0(v) + H bbar),
+# and q2'' = Mbar^-1 (tau - bbar). Jbar q2''_0(v) = D (v + w0) with
+# D = Jbar Jbar^+ = I - lambda^2 (Jbar Jbar^T + lambda^2 I)^-1 (= I
+# undamped). Mbar^-1 = (M^-1)_AA, the inverse of a Schur complement, comes
+# from Pinocchio.
+
+def _least_torque_closed_form(robot, q, Jbar, Mbar, bbar, w0, Gi, damping):
+    """(Q, c, G, g) of least torque, or None when H is poorly conditioned."""
+    A = robot.actuated
+    Minv = pin.computeMinverse(robot.model, robot.data, q)
+    Mbar_inv = Minv.take(A, 0).take(A, 1)
+    H = Jbar @ Mbar_inv
+    gram = _gram_inverse(H, 0.0)
+    if gram is None:
+        return None
+    Hp = H.T @ gram[0]
+    if damping > 0.0:
+        D = np.eye(Jbar.shape[0]) - (damping * damping) * Gi
+        G = Hp @ D
+        g = Hp @ (D @ w0 + H @ bbar)
+    else:
+        G = Hp
+        g = Hp @ (w0 + H @ bbar)
+    return Mbar_inv @ G, Mbar_inv @ (g - bbar), G, g
+
+
+def _least_torque_lstsq(Jbar, Mbar, bbar, Q, c, G, g, Z):
+    """The same, from an exact basis Z of null(Jbar) (SVD if not given):
+    z = argmin |tau_0(v) + Mbar Z z|, affine in v."""
+    p = Jbar.shape[0]
+    if Z is None:
+        Z = np.linalg.svd(Jbar)[2][p:].T
+    zmap = np.linalg.lstsq(Mbar @ Z, np.column_stack([G, g]), rcond=None)[0]
+    Q = Q - Z @ zmap[:, :p]
+    c = c - Z @ zmap[:, p]
+    return Q, c, Mbar @ Q, Mbar @ c + bbar
 
 
 @dataclass(frozen=True)
@@ -190,10 +334,12 @@ def task_space_pfl(robot: Robot, q, dq, task: TaskSpace, v, *,
     """
     law = pfl_map(robot, q, dq, task, **options)
     v = np.asarray(v, dtype=float).reshape(-1)
-    if v.shape != (law.task.y.size,) or not np.all(np.isfinite(v)):
-        raise ValueError(f'v: need {law.task.y.size} finite values, got {v}')
+    p = law.G.shape[1]
+    if v.shape != (p,) or (not math.isfinite(v @ v)
+                           and not np.isfinite(v).all()):
+        raise ValueError(f'v: need {p} finite values, got {v}')
     tau_a, sat = apply_torque_limits(
-        law.torque(v), robot.torque_limits[robot.actuated], clip=clip)
+        law.torque(v), robot.torque_limits.take(robot.actuated), clip=clip)
     saturated = np.zeros(robot.n, dtype=bool)
     saturated[robot.actuated] = sat
     return PflSolution(tau=robot.full_torque(tau_a), ddq=law.ddq(v),
@@ -217,10 +363,7 @@ def pd_task_acceleration(task: TaskSpace, y, dy, y_d, dy_d, ddy_d, *,
 
     kp (1/s^2) and kd (1/s) are scalars or one per task coordinate.
     """
-    err = np.asarray(y_d, dtype=float) - np.asarray(y, dtype=float)
-    periodic = np.array(task.periodic, dtype=bool)
-    if periodic.size == err.size:
-        err = np.where(periodic, wrap_angle(err), err)
+    err = task_error(task, y_d, y)
     return (np.asarray(ddy_d, dtype=float)
             + np.asarray(kd) * (np.asarray(dy_d, dtype=float) - dy)
             + np.asarray(kp) * err)

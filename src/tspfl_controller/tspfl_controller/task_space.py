@@ -1,13 +1,15 @@
 """Task spaces y = f(q): value, rate, Jacobian J = df/dq and drift J' q'.
 
-Each task space is a small class with ``evaluate(robot, q, dq)``; add a new
-one by subclassing :class:`TaskSpace` and registering it in ``TASK_SPACES``.
-Derivatives are analytic on top of Pinocchio's kinematics (no finite
-differences at run time).
+Each task space is a small class; add a new one by subclassing
+:class:`TaskSpace`, implementing ``compute(robot, q, dq)`` (q, dq already
+validated float arrays) and registering it in ``TASK_SPACES``. Callers use
+``evaluate(robot, q, dq)``, which validates first. Derivatives are analytic
+on top of Pinocchio's kinematics (no finite differences at run time).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
@@ -38,38 +40,48 @@ class TaskSpace:
         return len(self.names)
 
     def evaluate(self, robot: Robot, q, dq) -> TaskState:
+        """y, y', J, J'q' at (q, dq); refuses wrong sizes and NaN/inf."""
+        q, dq = check_state(robot, q, dq)
+        return self.compute(robot, q, dq)
+
+    def compute(self, robot: Robot, q: np.ndarray,
+                dq: np.ndarray) -> TaskState:
+        """:meth:`evaluate` for inputs already checked (float arrays of
+        shape (n,), finite): what a subclass implements."""
         raise NotImplementedError
 
 
 def _planar_point(robot: Robot, q, dq, point: str):
     """A point of the chain in the motion plane, as (s, d): s horizontal (world
-    y), d downward (-z). Returns p, p', drift p''_0 (at q'' = 0), and J (2 x n).
+    y), d downward (-z). Returns (s, d), (s', d') and the drift (s''0, d''0)
+    at q'' = 0 as Python floats, and the world (y, z) rows of the point's
+    Jacobian (2 x n): J_s = Jyz[0], J_d = -Jyz[1].
     """
     model, data = robot.model, robot.data
     if point == 'com':
-        pin.centerOfMass(model, data, q, dq, np.zeros(robot.n))
-        pos, vel, acc0 = data.com[0], data.vcom[0], data.acom[0]
-        J3 = pin.jacobianCenterOfMass(model, data, q)
+        _, s, z = pin.centerOfMass(model, data, q, dq,
+                                   np.zeros(robot.n)).tolist()
+        _, ds, dz = data.vcom[0].tolist()
+        _, dds, ddz = data.acom[0].tolist()
+        # the kinematics and subtree COMs are current (centerOfMass above)
+        Jyz = pin.jacobianCenterOfMass(model, data)[1:]
     elif point == 'tip':
         pin.forwardKinematics(model, data, q, dq, np.zeros(robot.n))
-        pin.updateFramePlacements(model, data)
         frame = robot.tip_frame
         frame_ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        pos = data.oMf[frame].translation
-        vel = pin.getFrameVelocity(model, data, frame, frame_ref).linear
+        _, s, z = pin.updateFramePlacement(model, data,
+                                           frame).translation.tolist()
+        _, ds, dz = pin.getFrameVelocity(model, data, frame,
+                                         frame_ref).linear.tolist()
         # the classical (not spatial) acceleration is the drift of the point
         # (pinocchio#2141: J-dot from getFrameJacobianTimeVariation differs)
-        acc0 = pin.getFrameClassicalAcceleration(model, data, frame,
-                                                 frame_ref).linear
-        J3 = pin.computeFrameJacobian(model, data, q, frame, frame_ref)[:3]
+        _, dds, ddz = pin.getFrameClassicalAcceleration(
+            model, data, frame, frame_ref).linear.tolist()
+        pin.computeJointJacobians(model, data)   # at the q of the FK above
+        Jyz = pin.getFrameJacobian(model, data, frame, frame_ref)[1:3]
     else:
         raise ValueError(f'unknown point {point!r}')
-    flip = np.array([1.0, -1.0])
-    p = flip * np.array([pos[1], pos[2]])
-    dp = flip * np.array([vel[1], vel[2]])
-    ddp0 = flip * np.array([acc0[1], acc0[2]])
-    Jp = flip[:, None] * np.array(J3[[1, 2], :])
-    return p, dp, ddp0, Jp
+    return (s, -z), (ds, -dz), (dds, -ddz), Jyz
 
 
 class PointPolar(TaskSpace):
@@ -102,23 +114,33 @@ class PointPolar(TaskSpace):
                            for c in coords)
         self.periodic = tuple(c == 'angle' for c in coords)
 
-    def evaluate(self, robot, q, dq):
-        q, dq = check_state(robot, q, dq)
-        p, dp, ddp0, Jp = _planar_point(robot, q, dq, self.point)
-        (s, d), (ds, dd), (dds0, ddd0) = p, dp, ddp0
+    def compute(self, robot, q, dq):
+        (s, d), (ds, dd), (dds0, ddd0), Jyz = _planar_point(robot, q, dq,
+                                                           self.point)
         r2 = s * s + d * d
-        r = np.sqrt(r2)
+        if not r2 > (1e-12 * robot.reach) ** 2:
+            raise ValueError(f'{self.names}: the {self.point} is at the '
+                             f'pivot (r = {math.sqrt(r2):.1e} m), where polar '
+                             f'coordinates are undefined')
+        r = math.sqrt(r2)
         c = d * ds - s * dd
         e = s * ds + d * dd
-        rows = {
-            'angle': (np.arctan2(s, d), c / r2, (d * Jp[0] - s * Jp[1]) / r2,
-                      (d * dds0 - s * ddd0) / r2 - 2.0 * c * e / (r2 * r2)),
-            'radius': (r, e / r, (s * Jp[0] + d * Jp[1]) / r,
-                       (s * dds0 + d * ddd0 + ds * ds + dd * dd) / r
-                       - e * e / (r2 * r)),
-        }
-        y, dy, J, drift = zip(*(rows[k] for k in self.coords))
-        return TaskState(np.array(y), np.array(dy), np.array(J),
+        y, dy, W, drift = [], [], [], []
+        for k in self.coords:
+            if k == 'angle':
+                y.append(math.atan2(s, d))
+                dy.append(c / r2)
+                # J_angle = (d J_s - s J_d) / r^2 with J_s = J_y, J_d = -J_z
+                W.append((d / r2, s / r2))
+                drift.append((d * dds0 - s * ddd0) / r2
+                             - 2.0 * c * e / (r2 * r2))
+            else:
+                y.append(r)
+                dy.append(e / r)
+                W.append((s / r, -d / r))     # (s J_s + d J_d) / r
+                drift.append((s * dds0 + d * ddd0 + ds * ds + dd * dd) / r
+                             - e * e / (r2 * r))
+        return TaskState(np.array(y), np.array(dy), np.array(W) @ Jyz,
                          np.array(drift))
 
 
@@ -139,8 +161,7 @@ class JointCoordinates(TaskSpace):
     def names_for(self, robot) -> Tuple[str, ...]:
         return tuple(robot.joint_names[i] for i in self._indices(robot))
 
-    def evaluate(self, robot, q, dq):
-        q, dq = check_state(robot, q, dq)
+    def compute(self, robot, q, dq):
         idx = self._indices(robot)
         if idx.size == 0:
             raise ValueError(f'{robot.pattern} has no {self.which} joints')
@@ -172,3 +193,12 @@ def make_task_space(name: str) -> TaskSpace:
 def wrap_angle(x):
     """Wrap to (-pi, pi]."""
     return np.pi - np.mod(np.pi - np.asarray(x), 2.0 * np.pi)
+
+
+def task_error(task: TaskSpace, y_d, y) -> np.ndarray:
+    """y_d - y with the errors of angle coordinates wrapped to (-pi, pi]."""
+    err = np.asarray(y_d, dtype=float) - np.asarray(y, dtype=float)
+    periodic = np.array(task.periodic, dtype=bool)
+    if periodic.size == err.size:
+        err = np.where(periodic, wrap_angle(err), err)
+    return err

@@ -32,8 +32,8 @@ Gain = Union[float, Sequence[float]]
 class TrackingGains:
     kp: Gain = 100.0        # 1/s^2, PD on the task coordinates y
     kd: Gain = 20.0         # 1/s
-    kp_joint: float = 25.0  # 1/s^2, null-space PD on actuated joints
-    kd_joint: float = 10.0  # 1/s
+    kp_joint: float = 100.0  # 1/s^2, null-space PD on actuated joints
+    kd_joint: float = 20.0   # 1/s
     feedforward: bool = True   # add the plan's torque explicitly
     damping: float = 1e-4   # damped pseudo-inverse lambda near rank loss
     rank_threshold: float = 1e-6

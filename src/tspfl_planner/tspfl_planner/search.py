@@ -58,11 +58,12 @@ class SearchOptions:
     torque_margin: float = 0.0          # plan within (1 - margin) * limit
     pruning_alpha: float = 0.25         # alpha of Algorithm 2
     energy_weight: float = 1.0          # metric: |E - E_goal| / E_goal
-    posture_weight: float = 0.05        # metric: sum_i w_i |q_i| / pi, i >= 2
+    posture_weight: float = 0.05        # metric: sum_i w_i |q_i| / pi
+    goal_weight: float = 0.0            # metric: COM angle, r_com near E_goal
     whirl_limit: bool = False           # hard |q_i| <= pi (i>=2) at substeps
     max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
     max_time: float = 60.0              # s of wall time, then give up
-    goal_headroom: float = 0.5          # search for theta_tol * (1 - this)
+    goal_headroom: float = 0.5          # aim inside the goal: see search()
     goal: GoalSpec = field(default_factory=GoalSpec)
 
     @classmethod
@@ -123,7 +124,7 @@ class SearchOptions:
         if not (np.isfinite(self.goal_headroom)
                 and 0 <= self.goal_headroom < 1):
             bad('goal_headroom', 'must be in [0, 1)')
-        for name in ('damping', 'energy_weight', 'posture_weight',
+        for name in ('damping', 'energy_weight', 'posture_weight', 'goal_weight',
                      'max_joint_speed'):
             x = getattr(self, name)
             if not (np.isfinite(x) and x >= 0):
@@ -192,16 +193,34 @@ def _action_offsets(opts: SearchOptions) -> np.ndarray:
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing='ij')], 1)
 
 
-def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, e_goal):
-    """Algorithm 2's distance (B,): lower is closer to the goal."""
+def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, e_goal,
+           r_straight):
+    """Algorithm 2's distance (B,): lower is closer to the goal.
+
+    The paper's terms: the energy difference to the goal, and a weighted sum
+    of each joint's distance from the straight pose (on unwound angles),
+    joints nearer the base weighted more; the base is charged only for
+    winding past upright. With ``goal_weight`` > 0, near the goal energy the
+    COM angle and the r_com shortfall count too (CALIBRATION.md: energy
+    alone pumps, but does not aim).
+    """
     n = p.n
     energy = kernels.energy_batch(p, q, dq)
-    cost = opts.energy_weight * np.abs(energy - e_goal) / e_goal
-    if n > 1:
-        # joints nearer the base weigh more: n-1, n-2, ..., 1 (normalized)
-        w = np.arange(n - 1, 0, -1, dtype=float)
-        w /= w.sum()
-        cost = cost + opts.posture_weight * (np.abs(q[:, 1:]) @ w) / np.pi
+    e_err = np.abs(energy - e_goal) / e_goal
+    cost = opts.energy_weight * e_err
+    # joints nearer the base weigh more: n, n-1, ..., 1 (normalized)
+    w = np.arange(n, 0, -1, dtype=float)
+    w /= w.sum()
+    bend = np.abs(q).copy()
+    bend[:, 0] = np.maximum(bend[:, 0] - np.pi, 0.0)
+    cost = cost + opts.posture_weight * (bend @ w) / np.pi
+    if opts.goal_weight > 0:
+        y, _, _, _ = kernels.point_polar_batch(p, q, dq, 'com',
+                                               ('angle', 'radius'))
+        near = np.clip(1.0 - e_err / 0.3, 0.0, 1.0)
+        aim = (np.abs(wrap(y[:, 0] - np.pi)) / np.pi
+               + np.maximum(r_straight - y[:, 1], 0.0) / r_straight)
+        cost = cost + opts.goal_weight * near * aim
     return cost
 
 
@@ -246,8 +265,10 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     stats = SearchStats()
     # Aim inside the goal, so that a controller tracking the plan with a small
     # error still reaches the goal itself.
-    aim = replace(opts.goal, theta_tolerance=opts.goal.theta_tolerance
-                  * (1.0 - opts.goal_headroom))
+    g = opts.goal
+    aim = replace(g, theta_tolerance=g.theta_tolerance * (1 - opts.goal_headroom),
+                  radius_fraction=g.radius_fraction + (1 - g.radius_fraction)
+                  * opts.goal_headroom / 2)
 
     q = np.asarray(q0, dtype=float)[None, :].copy()
     dq = np.asarray(dq0, dtype=float)[None, :].copy()
@@ -296,7 +317,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         levels = goal_levels(aim, y[:, 0], y[:, 1], r_straight, q_new,
                              dq_new, wind_new)
         reached = np.nonzero(levels >= opts.goal.level)[0]
-        cost = metric(p, opts, q_new, dq_new, e_goal)
+        cost = metric(p, opts, q_new, dq_new, e_goal, r_straight)
         stats.depth_reached = depth
         if reached.size:
             err = np.abs(wrap(y[reached, 0] - np.pi))
