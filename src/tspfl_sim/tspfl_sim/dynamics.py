@@ -8,6 +8,7 @@ split by actuation into the passive rows (eq. 1) and the actuated rows
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -21,19 +22,27 @@ class NonFiniteStateError(ValueError):
     """A state or input holds NaN or inf."""
 
 
+def _checked(name: str, x, n: int) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (n,):
+        raise ValueError(f'{name}: expected shape ({n},), got {x.shape}')
+    # NaN and inf always make the sum non-finite, so a finite sum proves
+    # every entry finite; only a non-finite one (NaN/inf, or an overflow of
+    # values near 1e308) needs the elementwise test. (Fast: this runs on
+    # every law evaluation.)
+    if not math.isfinite(x.sum()) and not np.isfinite(x).all():
+        raise NonFiniteStateError(f'{name}: holds NaN or inf: {x}')
+    return x
+
+
 def check_state(robot: Robot, q, dq=None, tau=None):
     """Return q, dq (and tau) as float arrays; refuse wrong sizes or NaN/inf."""
-    out = []
-    for name, x in (('q', q), ('dq', dq), ('tau', tau)):
-        if x is None:
-            continue
-        x = np.asarray(x, dtype=float)
-        if x.shape != (robot.n,):
-            raise ValueError(f'{name}: expected shape ({robot.n},), '
-                             f'got {x.shape}')
-        if not np.all(np.isfinite(x)):
-            raise NonFiniteStateError(f'{name}: holds NaN or inf: {x}')
-        out.append(x)
+    n = robot.n
+    out = [_checked('q', q, n)]
+    if dq is not None:
+        out.append(_checked('dq', dq, n))
+    if tau is not None:
+        out.append(_checked('tau', tau, n))
     return out
 
 

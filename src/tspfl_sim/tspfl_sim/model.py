@@ -40,10 +40,15 @@ class ModelSpecError(ValueError):
 def _per_link(name: str, value, n: int, *, positive: bool,
               allow_zero: bool = False) -> tuple:
     """Broadcast a scalar to n values and validate each one."""
-    if np.isscalar(value):
+    if (value is None or np.isscalar(value)
+            or (isinstance(value, np.ndarray) and value.ndim == 0)):
         values = [value] * n
     else:
-        values = list(value)
+        try:
+            values = list(value)
+        except TypeError:
+            raise ModelSpecError(f'{name}: expected a number or {n} numbers, '
+                                 f'got {value!r}') from None
         if len(values) != n:
             raise ModelSpecError(
                 f'{name}: expected 1 or {n} values, got {len(values)}')
@@ -150,7 +155,8 @@ class Robot:
         model: ``pinocchio.Model`` (structure; share it freely).
         data: a ``pinocchio.Data`` scratch for this instance (one per thread:
             use :meth:`copy` for another consumer).
-        passive, actuated: index arrays of the P and A joints (any pattern).
+        passive, actuated: index arrays of the P and A joints (any pattern);
+            passive_first: both, concatenated.
         torque_limits: (n,) N m, 0 on passive joints.
         tip_frame: Pinocchio frame id of the end effector (last link's end).
     """
@@ -162,12 +168,15 @@ class Robot:
                                  if c == 'P'], dtype=int)
         self.actuated = np.array([i for i, c in enumerate(spec.pattern)
                                   if c == 'A'], dtype=int)
+        #: joint indices, passive first then actuated (each in joint order)
+        self.passive_first = np.concatenate([self.passive, self.actuated])
         self.torque_limits = np.zeros(self.n)
         self.torque_limits[self.actuated] = spec.torque_limits
         self.model = _build_pinocchio(spec)
         self.tip_frame = self.model.getFrameId('tip')
         self.data = self.model.createData()
         self.total_mass = float(sum(spec.masses))
+        self.reach = float(sum(spec.lengths))   # m, pivot to tip, straight
 
     @classmethod
     def from_pattern(cls, pattern: str = PAPER_ROBOT['pattern'], **kw):
