@@ -317,11 +317,18 @@ def _least_torque_lstsq(Jbar, Mbar, bbar, Q, c, G, g, Z):
 class PflSolution:
     """The law's output at one state for one v."""
     tau: np.ndarray          # (n,) N m, exactly 0 on passive joints
-    ddq: np.ndarray          # (n,) rad/s^2 predicted joint accelerations
     saturated: np.ndarray    # (n,) bool, |tau| beyond its limit (before clip)
     sigma_min: float         # smallest singular value of Jbar
     rank_ok: bool            # rank condition (5) holds
     task: TaskState          # y, y', J, J'q' at the state
+    law: PflMap              # the affine map at this state
+    v: np.ndarray            # (p,) the task acceleration asked for
+
+    @property
+    def ddq(self) -> np.ndarray:
+        """(n,) rad/s^2 joint accelerations the law predicts for v (with
+        the unclipped torque), computed on access."""
+        return self.law.ddq(self.v)
 
 
 def task_space_pfl(robot: Robot, q, dq, task: TaskSpace, v, *,
@@ -335,16 +342,19 @@ def task_space_pfl(robot: Robot, q, dq, task: TaskSpace, v, *,
     law = pfl_map(robot, q, dq, task, **options)
     v = np.asarray(v, dtype=float).reshape(-1)
     p = law.G.shape[1]
-    if v.shape != (p,) or (not math.isfinite(v @ v)
+    if v.shape != (p,) or (not math.isfinite(v.sum())
                            and not np.isfinite(v).all()):
         raise ValueError(f'v: need {p} finite values, got {v}')
-    tau_a, sat = apply_torque_limits(
-        law.torque(v), robot.torque_limits.take(robot.actuated), clip=clip)
+    A = robot.actuated
+    tau_a, sat = apply_torque_limits(law.G @ v + law.g,
+                                     robot.torque_limits.take(A), clip=clip)
+    tau = np.zeros(robot.n)
+    tau[A] = tau_a
     saturated = np.zeros(robot.n, dtype=bool)
-    saturated[robot.actuated] = sat
-    return PflSolution(tau=robot.full_torque(tau_a), ddq=law.ddq(v),
-                       saturated=saturated, sigma_min=law.sigma_min,
-                       rank_ok=law.rank_ok, task=law.task)
+    saturated[A] = sat
+    return PflSolution(tau=tau, saturated=saturated,
+                       sigma_min=law.sigma_min, rank_ok=law.rank_ok,
+                       task=law.task, law=law, v=v)
 
 
 def apply_torque_limits(tau, limits, *, clip: bool):

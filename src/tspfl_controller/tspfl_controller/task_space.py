@@ -125,23 +125,21 @@ class PointPolar(TaskSpace):
         r = math.sqrt(r2)
         c = d * ds - s * dd
         e = s * ds + d * dd
-        y, dy, W, drift = [], [], [], []
+        rows, W = [], []       # rows: (y, y', drift) per coordinate
         for k in self.coords:
             if k == 'angle':
-                y.append(math.atan2(s, d))
-                dy.append(c / r2)
+                rows.append((math.atan2(s, d), c / r2,
+                             (d * dds0 - s * ddd0) / r2
+                             - 2.0 * c * e / (r2 * r2)))
                 # J_angle = (d J_s - s J_d) / r^2 with J_s = J_y, J_d = -J_z
                 W.append((d / r2, s / r2))
-                drift.append((d * dds0 - s * ddd0) / r2
-                             - 2.0 * c * e / (r2 * r2))
             else:
-                y.append(r)
-                dy.append(e / r)
+                rows.append((r, e / r,
+                             (s * dds0 + d * ddd0 + ds * ds + dd * dd) / r
+                             - e * e / (r2 * r)))
                 W.append((s / r, -d / r))     # (s J_s + d J_d) / r
-                drift.append((s * dds0 + d * ddd0 + ds * ds + dd * dd) / r
-                             - e * e / (r2 * r))
-        return TaskState(np.array(y), np.array(dy), np.array(W) @ Jyz,
-                         np.array(drift))
+        y, dy, drift = np.array(rows).T
+        return TaskState(y, dy, np.array(W) @ Jyz, drift)
 
 
 class JointCoordinates(TaskSpace):
