@@ -18,7 +18,7 @@ def test_theta_end_tracks_with_exact_pd_error_dynamics(reference, de0):
     e(t) = (1 + (e'(0) + 10) t) exp(-10 t). The simulated run must follow
     it (to RK4 accuracy), and its RMS error after the start-up transient
     (t >= 0.6 s, where the ideal error is below 0.018 rad) is the ideal
-    curve's. (Brief: 0.8 s; the full 10 s runs are in the script.)"""
+    curve's. (0.8 s runs here; the full 10 s runs are the script's.)"""
     r = run('theta_end', reference, duration=0.8, settle=0.6)
     e_ideal = (1.0 + (de0 + 10.0) * r.t) * np.exp(-10.0 * r.t)
     e = r.y_d - r.y
