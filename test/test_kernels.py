@@ -89,8 +89,9 @@ def test_batch_rk4_matches_pinocchio_rk4(pattern):
     q, dq = random_states(robot, rng, 6)
     tau = np.zeros_like(q)
     tau[:, robot.actuated] = rng.uniform(-2, 2, (len(q), robot.actuated.size))
-    q1, dq1, ok = kernels.simulate_batch(p, q, dq, tau, duration=0.15,
-                                         substep=0.01)
+    q1, dq1, ok, steps, h = kernels.simulate_batch(p, q, dq, tau,
+                                                   duration=0.15, substep=0.01)
+    assert h == pytest.approx(0.01) and np.all(steps == 0)
     assert ok.all()
     for b in range(len(q)):
         qq, vv = q[b].copy(), dq[b].copy()
@@ -115,13 +116,39 @@ def test_constraints_checked_at_every_substep():
     q = np.array([[0.3, 0.0]])
     dq = np.array([[1.5, 0.0]])
     tau = np.zeros((1, 2))
-    q_end, _, ok_free = kernels.simulate_batch(p, q, dq, tau, duration=0.8,
-                                               substep=0.01)
+    q_end, _, ok_free, _, _ = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.8, substep=0.01)
     assert ok_free[0] and abs(q_end[0, 0]) < 0.35
-    _, _, ok = kernels.simulate_batch(p, q, dq, tau, duration=0.8,
-                                      substep=0.01, lower=[-0.35, -9.0],
-                                      upper=[0.35, 9.0])
+    _, _, ok, _, _ = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.8, substep=0.01, lower=[-0.35, -9.0],
+        upper=[0.35, 9.0])
     assert not ok[0]
-    _, _, ok = kernels.simulate_batch(p, q, dq * 10, tau, duration=0.05,
-                                      substep=0.01, max_speed=5.0)
+    _, _, ok, _, _ = kernels.simulate_batch(p, q, dq * 10, tau, duration=0.05,
+                                            substep=0.01, max_speed=5.0)
     assert not ok[0]
+
+
+def test_goal_met_between_knots_stops_the_child():
+    """The goal is tested at every substep; a child stops where it is met,
+    and the state returned is that state."""
+    robot = Robot.from_pattern('PA')
+    p = kernels.chain_params(robot)
+    # swinging through the top: straight, just before upright, fast
+    q = np.array([[np.pi - 0.3, 0.0]])
+    dq = np.array([[3.0, 0.0]])
+    tau = np.zeros((1, 2))
+    r = robot.straight_com_radius()
+    goal = kernels.goal_vector(0.05, 0.8 * r)
+    q1, dq1, ok, steps, h = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.3, substep=0.005, goal=goal)
+    assert ok[0] and 0 < steps[0] < 60
+    y, _, _, _ = kernels.point_polar_batch(p, q1, dq1, 'com',
+                                           ('angle', 'radius'))
+    assert np.pi - abs(y[0, 0]) < 0.05
+    dense_q, _ = kernels.simulate_dense(p, q[0], dq[0], tau[0],
+                                        duration=steps[0] * h, substep=0.005)
+    np.testing.assert_allclose(dense_q[-1], q1[0], atol=1e-12)
+    # one substep earlier the goal was not met
+    y_prev, _, _, _ = kernels.point_polar_batch(
+        p, dense_q[-2:-1], dense_q[-2:-1] * 0, 'com', ('angle', 'radius'))
+    assert np.pi - abs(y_prev[0, 0]) >= 0.05

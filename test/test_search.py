@@ -115,7 +115,7 @@ def test_dense_plan_is_consistent():
     res = search(robot, z, z, SMALL, seed=2)
     plan = densify(robot, res)
     tr = plan.trajectory
-    np.testing.assert_array_equal(tr.q[plan.knots], res.q)
+    np.testing.assert_allclose(tr.q[plan.knots], res.q, rtol=0, atol=1e-12)
     # y, y', y'' at the samples are those of the reference task space, with
     # q'' from Pinocchio's forward dynamics under the held torque
     task = make_task_space('com_polar')

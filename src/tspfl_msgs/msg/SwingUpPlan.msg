@@ -14,7 +14,7 @@ std_msgs/Header header            # [-] stamp: when the plan was made (planner c
 string joint_pattern              # [-] one letter per joint, base first: P passive, A actuated, e.g. "PAAAA"
 string[] joint_names              # [-] joint names in pattern order (same as joint_trajectory.joint_names)
 float64[] torque_limits           # [N m] per joint in pattern order, 0 on passive joints: the limits the plan respects
-float64 torque_margin             # [1] fraction of torque_limits the plan was allowed to use, in (0, 1]
+float64 torque_margin             # [1] fraction of torque_limits held back for feedback: the plan uses at most (1 - torque_margin) * torque_limits
 int64 seed                        # [-] seed of the random pruning that produced this plan
 int32 goal_level_requested        # [-] GOAL_LEVEL_* the planner searched for
 

@@ -262,9 +262,35 @@ def _accel(q, dq, tau, inertia, beta, ggamma, out, th, om, Mth, rhs):
 
 
 @numba.njit(cache=True, nogil=True)
+def _at_goal(q, dq, w, goal):
+    """Whether a state meets ``goal`` = (theta_tolerance, r_min,
+    straight_tolerance, speed_tolerance, enabled): |theta_com - pi| and r_com
+    of the point sum_i w_i (sin, cos)(theta_i), |q_i| for i >= 2, |q_i'|."""
+    if goal[4] == 0.0:
+        return False
+    n = q.shape[0]
+    th = 0.0
+    s = 0.0
+    d = 0.0
+    for i in range(n):
+        th += q[i]
+        s += w[i] * np.sin(th)
+        d += w[i] * np.cos(th)
+        if i > 0 and abs(q[i]) >= goal[2]:
+            return False
+        if abs(dq[i]) >= goal[3]:
+            return False
+    if s * s + d * d < goal[1] * goal[1]:
+        return False
+    return np.pi - abs(np.arctan2(s, d)) < goal[0]
+
+
+@numba.njit(cache=True, nogil=True)
 def _rk4_child(q, dq, tau, dt, substeps, inertia, beta, ggamma, lower, upper,
-               max_speed, record, rec_q, rec_dq):
-    """Integrate one child in place; False if a constraint is violated."""
+               max_speed, w, goal, record, rec_q, rec_dq):
+    """Integrate one child in place. Returns -1 if a constraint is violated,
+    k > 0 if the goal was met after substep k (integration stops there), 0
+    otherwise."""
     n = q.shape[0]
     th = np.empty(n)
     om = np.empty(n)
@@ -308,27 +334,41 @@ def _rk4_child(q, dq, tau, dt, substeps, inertia, beta, ggamma, lower, upper,
                 rec_q[step, i] = q[i]
                 rec_dq[step, i] = dq[i]
         if not ok:
-            return False
-    return True
+            return -1
+        if _at_goal(q, dq, w, goal):
+            return step + 1
+    return 0
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
 def _simulate_children(q, dq, tau, dt, substeps, inertia, beta, ggamma,
-                       lower, upper, max_speed, ok):
+                       lower, upper, max_speed, w, goal, status):
     dummy = np.empty((1, 1))
     for c in numba.prange(q.shape[0]):
-        ok[c] = _rk4_child(q[c], dq[c], tau[c], dt, substeps, inertia, beta,
-                           ggamma, lower, upper, max_speed, False, dummy,
-                           dummy)
+        status[c] = _rk4_child(q[c], dq[c], tau[c], dt, substeps, inertia,
+                               beta, ggamma, lower, upper, max_speed, w, goal,
+                               False, dummy, dummy)
+
+
+NO_GOAL = np.zeros(5)
+
+
+def goal_vector(theta_tolerance, r_min, straight_tolerance=np.inf,
+                speed_tolerance=np.inf):
+    """The goal test of :func:`simulate_batch` (COM angle and radius)."""
+    return np.array([theta_tolerance, r_min, straight_tolerance,
+                     speed_tolerance, 1.0])
 
 
 def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
                    substep: float, lower=None, upper=None,
-                   max_speed: float = np.inf):
+                   max_speed: float = np.inf, goal=NO_GOAL):
     """RK4 with tau (C, n) held for ``duration`` s in substeps of at most
-    ``substep`` s. Returns (q, dq, ok): ok is False where a state left
-    [lower, upper] (rad, per joint; default: the joint limits), a joint
-    turned faster than ``max_speed`` (rad/s) at a substep, or went non-finite.
+    ``substep`` s. Returns (q, dq, ok, steps, dt): ok is False where a state
+    left [lower, upper] (rad, per joint; default: the joint limits), a joint
+    turned faster than ``max_speed`` (rad/s) at a substep, or went
+    non-finite; steps[c] > 0 where child c met ``goal`` (a
+    :func:`goal_vector`) after that many substeps of dt s, and stopped there.
     """
     substeps = max(1, int(np.ceil(duration / substep - 1e-9)))
     dt = duration / substeps
@@ -337,11 +377,11 @@ def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
     tau = np.ascontiguousarray(tau, dtype=float)
     lower = -p.position_limits if lower is None else np.asarray(lower, float)
     upper = p.position_limits if upper is None else np.asarray(upper, float)
-    ok = np.empty(q.shape[0], dtype=np.bool_)
+    status = np.empty(q.shape[0], dtype=np.int64)
     _simulate_children(q, dq, tau, dt, substeps, p.inertia, p.beta,
                        p.gravity * p.gamma, lower, upper, float(max_speed),
-                       ok)
-    return q, dq, ok
+                       p.com_weights, np.asarray(goal, dtype=float), status)
+    return q, dq, status >= 0, np.maximum(status, 0), dt
 
 
 def simulate_dense(p: ChainParams, q0, dq0, tau, *, duration: float,
@@ -356,7 +396,7 @@ def simulate_dense(p: ChainParams, q0, dq0, tau, *, duration: float,
     inf = np.full(p.n, np.inf)
     _rk4_child(q, dq, np.ascontiguousarray(tau, dtype=float), dt, substeps,
                p.inertia, p.beta, p.gravity * p.gamma, -inf, inf, np.inf,
-               True, rec_q, rec_dq)
+               p.com_weights, NO_GOAL, True, rec_q, rec_dq)
     return (np.vstack([q0, rec_q]), np.vstack([dq0, rec_dq]))
 
 

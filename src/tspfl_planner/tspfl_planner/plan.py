@@ -41,20 +41,21 @@ def densify(robot, result: SearchResult, params=None) -> Plan:
     p = params or kernels.chain_params(robot)
     opts = result.options
     point, coords = PLANNING_TASKS[opts.task]
-    qs, dqs, taus, knots = [result.q[:1]], [result.dq[:1]], [], [0]
+    qs, dqs, taus, times, knots = [result.q[:1]], [result.dq[:1]], [], \
+        [np.zeros(1)], [0]
     for i in range(result.tau.shape[0]):
+        span = result.t[i + 1] - result.t[i]
         q_seg, dq_seg = kernels.simulate_dense(
-            p, result.q[i], result.dq[i], result.tau[i],
-            duration=opts.step_duration, substep=opts.substep)
+            p, result.q[i], result.dq[i], result.tau[i], duration=span,
+            substep=opts.substep)
+        k = q_seg.shape[0] - 1
         qs.append(q_seg[1:])
         dqs.append(dq_seg[1:])
-        taus.append(np.repeat(result.tau[i][None], q_seg.shape[0] - 1, 0))
-        knots.append(knots[-1] + q_seg.shape[0] - 1)
+        taus.append(np.repeat(result.tau[i][None], k, 0))
+        times.append(result.t[i] + span * np.arange(1, k + 1) / k)
+        knots.append(knots[-1] + k)
     Q, V = np.vstack(qs), np.vstack(dqs)
-    k = Q.shape[0]
-    substeps = (knots[1] - knots[0]) if len(knots) > 1 else 1
-    dt = opts.step_duration / substeps
-    t = np.arange(k) * dt
+    t = np.concatenate(times)
     last = result.tau[-1:] if result.tau.size else np.zeros((1, robot.n))
     T = np.vstack(taus + [last]) if taus else last
     ddQ = kernels.forward_dynamics_batch(p, Q, V, T)

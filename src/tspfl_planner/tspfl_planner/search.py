@@ -165,7 +165,9 @@ class SearchResult:
 
     Knots: ``t`` (k+1,), ``q``, ``dq`` (k+1, n); ``tau`` (k, n) the torque
     held over each segment (0 on passive joints); ``v`` (k, p) the commanded
-    task accelerations. ``level`` is the goal level of the last knot.
+    task accelerations. Every segment lasts ``step_duration`` but the last
+    one of a plan that reached the goal, which ends at the substep where the
+    goal was met. ``level`` is the goal level of the last knot.
     """
     found: bool
     level: int
@@ -269,11 +271,18 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     aim = replace(g, theta_tolerance=g.theta_tolerance * (1 - opts.goal_headroom),
                   radius_fraction=g.radius_fraction + (1 - g.radius_fraction)
                   * opts.goal_headroom / 2)
+    # the goal is tested at every substep in the kernel (a chain passes
+    # through the goal region between knots far more often than at one)
+    goal_test = kernels.goal_vector(
+        aim.theta_tolerance, aim.radius_fraction * r_straight,
+        aim.straight_tolerance if g.level >= 3 else np.inf,
+        aim.speed_tolerance if g.level >= 3 else np.inf)
 
     q = np.asarray(q0, dtype=float)[None, :].copy()
     dq = np.asarray(dq0, dtype=float)[None, :].copy()
     winding = np.abs(q)
-    # tree[d] = (parent index, tau (n,), v (p,), q, dq, winding) of kept nodes
+    # tree[d] = (parent index, tau (n,), v (p,), q, dq, winding, duration)
+    # of the nodes kept at depth d
     tree = []
     best = None
     message, reason = '', ''
@@ -299,44 +308,56 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         stats.children_simulated += parent.size
         tau = np.zeros((parent.size, n))
         tau[:, p.actuated] = tau_a[parent, action]
-        q_new, dq_new, ok = kernels.simulate_batch(
+        q_new, dq_new, ok, steps, h = kernels.simulate_batch(
             p, q[parent], dq[parent], tau, duration=opts.step_duration,
             substep=opts.substep, lower=lower, upper=upper,
-            max_speed=opts.max_joint_speed or np.inf)
+            max_speed=opts.max_joint_speed or np.inf, goal=goal_test)
         keep = np.nonzero(ok)[0]
         if keep.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
             reason = 'no_children'
             break
         parent, action, tau = parent[keep], action[keep], tau[keep]
-        q_new, dq_new = q_new[keep], dq_new[keep]
+        q_new, dq_new, steps = q_new[keep], dq_new[keep], steps[keep]
         v_new = v[parent, action]
         wind_new = np.maximum(winding[parent], np.abs(q_new))
         y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
                                                ('angle', 'radius'))
-        levels = goal_levels(aim, y[:, 0], y[:, 1], r_straight, q_new,
-                             dq_new, wind_new)
+        hit = steps > 0
+        levels = np.zeros(hit.size, dtype=int)
+        levels[hit] = goal_levels(aim, y[hit, 0], y[hit, 1], r_straight,
+                                  q_new[hit], dq_new[hit], wind_new[hit])
         reached = np.nonzero(levels >= opts.goal.level)[0]
-        cost = metric(p, opts, q_new, dq_new, e_goal, r_straight)
         stats.depth_reached = depth
         if reached.size:
             err = np.abs(wrap(y[reached, 0] - np.pi))
             order = np.lexsort((err, -levels[reached]))
             pick = reached[order[0]]
             tree.append((parent[[pick]], tau[[pick]], v_new[[pick]],
-                         q_new[[pick]], dq_new[[pick]], wind_new[[pick]]))
+                         q_new[[pick]], dq_new[[pick]], wind_new[[pick]],
+                         steps[[pick]] * h))
             stats.nodes_per_depth.append(1)
             best = 0
             message = (f'reached goal level {int(levels[pick])} '
                        f'({LEVEL_NAMES[int(levels[pick])]}) at depth {depth}')
             reason = 'goal'
             break
-        if keep.size > B:
+        # children stopped at a goal they do not fully meet end here
+        alive = np.nonzero(~hit)[0]
+        if alive.size == 0:
+            message = f'no child left at depth {depth}: NO PATH'
+            reason = 'no_children'
+            break
+        parent, tau, v_new = parent[alive], tau[alive], v_new[alive]
+        q_new, dq_new, wind_new = q_new[alive], dq_new[alive], wind_new[alive]
+        cost = metric(p, opts, q_new, dq_new, e_goal, r_straight)
+        if alive.size > B:
             sel = prune(rng, cost, B, opts.pruning_alpha)
         else:
-            sel = np.arange(keep.size)
+            sel = np.arange(alive.size)
         tree.append((parent[sel], tau[sel], v_new[sel], q_new[sel],
-                     dq_new[sel], wind_new[sel]))
+                     dq_new[sel], wind_new[sel],
+                     np.full(sel.size, opts.step_duration)))
         stats.nodes_per_depth.append(sel.size)
         best = int(np.argmin(cost[sel]))
         q, dq, winding = q_new[sel], dq_new[sel], wind_new[sel]
@@ -352,13 +373,14 @@ def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
           r_straight):
     """Walk parents back from ``leaf`` at the last depth to the root."""
     n, pdim = robot.n, opts.task_dim
-    qs, dqs, taus, vs = [], [], [], []
+    qs, dqs, taus, vs, durations = [], [], [], [], []
     idx = leaf
-    for parent, tau, v, q, dq, _ in reversed(tree):
+    for parent, tau, v, q, dq, _, duration in reversed(tree):
         qs.append(q[idx])
         dqs.append(dq[idx])
         taus.append(tau[idx])
         vs.append(v[idx])
+        durations.append(duration[idx])
         idx = parent[idx]
     qs.append(q0)
     dqs.append(dq0)
@@ -372,7 +394,7 @@ def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
     level = int(goal_levels(opts.goal, y[:, 0], y[:, 1], r_straight,
                             Q[-1:], V[-1:], winding[None])[0])
     found = level >= opts.goal.level
-    t = np.arange(Q.shape[0]) * opts.step_duration
+    t = np.concatenate([[0.0], np.cumsum(durations[::-1])])
     return SearchResult(found=found, level=level, message=message,
                         stop_reason=reason, t=t, q=Q,
                         dq=V, tau=T, v=A, stats=stats, options=opts,

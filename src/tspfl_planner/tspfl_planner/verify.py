@@ -40,14 +40,14 @@ class SegmentReport:
 def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
                     tolerance: float = 1e-3) -> SegmentReport:
     res = plan.result
-    dT = res.options.step_duration
-    steps = max(1, int(round(dT / fine_step)))
-    h = dT / steps
     limits = robot.torque_limits
     passive_zero = bool(np.all(res.tau[:, robot.passive] == 0.0))
     torque_ok = bool(np.all(np.abs(res.tau) <= limits[None, :] + 1e-12))
     worst, worst_i = 0.0, -1
     for i in range(res.tau.shape[0]):
+        span = res.t[i + 1] - res.t[i]
+        steps = max(1, int(round(span / fine_step)))
+        h = span / steps
         q, dq = res.q[i].copy(), res.dq[i].copy()
         for _ in range(steps):
             q, dq = rk4_step(robot, q, dq, res.tau[i], h)

@@ -1,0 +1,95 @@
+"""The planner node as its own process, called over DDS from other processes."""
+
+import json
+import re
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+# A robot whose swing-up plans in seconds on 2 cores (a stronger PAAAA); the
+# paper robot's search takes tens of seconds (bench/plan_bench.py).
+FAST_ROBOT = ['-p', 'robot.pattern:=PAAAA', '-p', 'robot.torque_limit:=[5.0]',
+              '-p', 'search.max_time:=60.0']
+SMALL_SEARCH = ['-p', 'search.actions_per_dim:=5', '-p',
+                'search.nodes_per_depth:=40', '-p', 'search.depth_limit:=6']
+
+
+def start_planner(launch, *params):
+    node = launch.command(['planner_node', '--ros-args', *params],
+                          name='planner')
+    node.wait_for_output(r'planning swing-ups for', timeout=60.0)
+    return node
+
+
+def client(launch, *args, name='client'):
+    return launch.command(['plan_client', '--timeout', '240', *args],
+                          name=name)
+
+
+def test_plan_over_dds_is_verified(launch, tmp_path):
+    planner = start_planner(launch, *FAST_ROBOT)
+    out = tmp_path / 'plan.json'
+    c = client(launch, '--seed', '1', '--save', str(out))
+    rc = c.wait(timeout=300.0)
+    text = c.output()
+    assert rc == 0, c.describe() + planner.describe()
+    assert 'success: True (ERROR_NONE)' in text
+    assert re.search(r'verified: segments True .* closed loop True', text)
+    plan = json.loads(out.read_text())
+    assert plan['joint_pattern'] == 'PAAAA'
+    n = len(plan['joint_names'])
+    # passive torques exactly zero, actuated within the limit
+    for effort in plan['effort']:
+        assert len(effort) == n and effort[0] == 0.0
+        assert max(abs(e) for e in effort[1:]) <= 5.0
+    assert plan['statistics']['goal_level_reached'] >= 1
+    assert plan['statistics']['final_goal_error'] < 0.1
+    assert plan['time'] == sorted(plan['time'])
+    assert planner.is_running()
+
+
+def test_bad_requests_are_answered_and_node_keeps_serving(launch):
+    planner = start_planner(launch, *SMALL_SEARCH)
+    cases = [
+        (['--start-position', '1 2'], 'start_position'),
+        (['--start-position', '0 0 nan 0 0'], 'start_position'),
+        (['--start-velocity', '0 0 0 0 inf'], 'start_velocity'),
+        (['--max-planning-time', '-1'], 'max_planning_time'),
+        (['--max-planning-time', 'nan'], 'max_planning_time'),
+        (['--depth-limit', '1000000000'], 'depth_limit'),
+        (['--actions-per-dim', '-3'], 'actions_per_dim'),
+        (['--goal-level', '7'], 'goal_level'),
+        (['--pruning-alpha', '1.5'], 'pruning_alpha'),
+        (['--torque-margin', '1.0'], 'torque_margin'),
+    ]
+    for i, (args, field) in enumerate(cases):
+        c = client(launch, *args, name=f'bad{i}')
+        assert c.wait(timeout=60.0) == 1, c.describe()
+        text = c.output()
+        assert 'ERROR_INVALID_REQUEST' in text, text
+        assert field in text, text
+    # still serving: a valid (small) request is answered with the search's
+    # own outcome, and a non-rest start state works (how a controller
+    # re-plans)
+    c = client(launch, '--start-position', '0.3 -0.2 0.1 0 0',
+               '--start-velocity', '1 0 0 0 0', name='valid')
+    assert c.wait(timeout=60.0) == 1, c.describe()
+    assert 'ERROR_NO_PLAN' in c.output() and 'depth limit 6' in c.output()
+    assert planner.is_running(), planner.describe()
+
+
+def test_second_request_while_planning_is_refused(launch):
+    planner = start_planner(launch, '-p', 'search.depth_limit:=400',
+                            '-p', 'search.max_time:=20.0',
+                            '-p', 'goal.level:=3')
+    first = client(launch, '--seed', '2', name='first')
+    planner.wait_for_output(r'planning from', timeout=60.0)
+    second = client(launch, '--seed', '3', name='second')
+    assert second.wait(timeout=60.0) == 1, second.describe()
+    assert 'ERROR_BUSY' in second.output()
+    # the node kept answering while planning; the first request ends on
+    # its time limit with a clear reason
+    assert first.wait(timeout=120.0) == 1, first.describe()
+    assert 'timed out' in first.output() or 'ERROR_NO_PLAN' in first.output()
+    assert planner.is_running()
