@@ -1,6 +1,6 @@
 """Benchmark: task-space PFL law and forward dynamics, from Python.
 
-    python bench/bench_pfl.py [--repeat 25] [--number 500]
+    python bench/bench_pfl.py [--repeat 25] [--number 500] [--baseline DIR]
 
 (with the workspace built, or PYTHONPATH=src/tspfl_sim:src/tspfl_controller).
 Prints one table row per case: the best and the median over ``--repeat``
@@ -13,13 +13,21 @@ its own row). The robot is the paper's PAAAA (2 kg,
 (theta_com, r_com); the calls cycle over 64 random generic states.
 
 Target (issue 3): the law under 50 us per evaluation.
+
+``--baseline DIR`` also times the law cases from another source tree (DIR
+holds src/tspfl_sim and src/tspfl_controller, e.g. made by
+``git worktree add /tmp/base HEAD~1`` or ``git archive``), imported
+alongside this one, the two interleaved round by round in the same process:
+a before/after comparison that a noisy shared machine disturbs alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import platform
+import sys
 import statistics
 import time
 import timeit
@@ -59,11 +67,90 @@ def _time(fn, states, number, repeat):
     return min(per), statistics.median(per)
 
 
+_PACKAGES = ('tspfl_sim', 'tspfl_controller')
+
+
+def _load_baseline(root):
+    """(Robot, make_task_space, pfl_map, task_space_pfl) imported from the
+    source tree ``root``, next to the already imported current modules."""
+    def ours(name):
+        return name.split('.')[0] in _PACKAGES
+    current = {k: m for k, m in sys.modules.items() if ours(k)}
+    for k in current:
+        del sys.modules[k]
+    dirs = [os.path.join(root, 'src', p) for p in _PACKAGES]
+    for d in dirs:
+        if not os.path.isdir(d):
+            raise SystemExit(f'--baseline: {d} is missing')
+    sys.path[:0] = dirs
+    try:
+        model = importlib.import_module('tspfl_sim.model')
+        space = importlib.import_module('tspfl_controller.task_space')
+        law = importlib.import_module('tspfl_controller.pfl')
+    finally:
+        del sys.path[:len(dirs)]
+        for k in [k for k in sys.modules if ours(k)]:
+            del sys.modules[k]
+        sys.modules.update(current)
+    if not os.path.abspath(law.__file__).startswith(os.path.abspath(root)):
+        raise SystemExit(f'--baseline: imported {law.__file__}, not from {root}')
+    return model.Robot, space.make_task_space, law.pfl_map, law.task_space_pfl
+
+
+def _law_cases(Robot, make_task_space, pfl_map, task_space_pfl):
+    robot = Robot.from_pattern('PAAAA')
+    task = make_task_space('com_polar')
+    v = np.array([0.5, -0.2])
+    return robot, [
+        ("pfl_map, null_space='none'          (law)",
+         lambda q, dq: pfl_map(robot, q, dq, task)),
+        ("pfl_map, null_space='min_torque'    (law)",
+         lambda q, dq: pfl_map(robot, q, dq, task, null_space='min_torque')),
+        ("task_space_pfl, 'none' (law + tau(v), limits)",
+         lambda q, dq: task_space_pfl(robot, q, dq, task, v)),
+        ("task_space_pfl, 'min_torque'",
+         lambda q, dq: task_space_pfl(robot, q, dq, task, v,
+                                      null_space='min_torque')),
+    ]
+
+
+def compare(root, number, repeat):
+    """Baseline vs current law cases, interleaved round by round."""
+    old_robot, old = _law_cases(*_load_baseline(root))
+    robot, new = _law_cases(Robot, make_task_space, pfl_map, task_space_pfl)
+    states = _states(robot)
+    load = os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan')
+    print(f'before = {root}, after = this tree; {repeat} interleaved rounds '
+          f'x {number} calls per case; load average {load:.2f}')
+    print(f'{"case":48s} {"before best/median us":>22s} '
+          f'{"after best/median us":>21s}  target (after)')
+    failures = 0
+    for (name, f_old), (_, f_new) in zip(old, new):
+        rounds = {'old': [], 'new': []}
+        for _ in range(repeat):
+            rounds['old'].append(_time(f_old, states, number, 1)[0])
+            rounds['new'].append(_time(f_new, states, number, 1)[0])
+        (bo, mo), (bn, mn) = [(min(r), statistics.median(r))
+                              for r in (rounds['old'], rounds['new'])]
+        ok = bn < TARGET_US
+        failures += not ok
+        print(f'{name:48s} {bo:10.1f} {mo:10.1f}  {bn:10.1f} {mn:10.1f}  '
+              f'{"OK" if ok else "OVER"} (< {TARGET_US:.0f} us)')
+    if failures:
+        print(f'{failures} law case(s) over the {TARGET_US:.0f} us target')
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=25)
     ap.add_argument('--number', type=int, default=500)
+    ap.add_argument('--baseline', metavar='DIR',
+                    help='also time the law from this source tree, '
+                         'interleaved (before/after)')
     args = ap.parse_args(argv)
+    if args.baseline:
+        return compare(args.baseline, args.number, args.repeat)
 
     robot = Robot.from_pattern('PAAAA')
     task = make_task_space('com_polar')

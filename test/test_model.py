@@ -40,6 +40,10 @@ def test_actuation_index_sets_and_full_torque():
     assert r.copy().data is not r.data and r.copy().model is r.model
     one = Robot.from_pattern('A')
     assert one.n == 1 and one.passive.size == 0
+    leading = {pat: Robot.from_pattern(pat).passive_leading
+               for pat in ('PAPAA', 'AP', 'PAAAA', 'PPA', 'AAAAA', 'A')}
+    assert leading == {'PAPAA': False, 'AP': False, 'PAAAA': True,
+                       'PPA': True, 'AAAAA': True, 'A': True}
 
 
 def test_per_link_parameters_reach_pinocchio():

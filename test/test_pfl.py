@@ -8,6 +8,8 @@ must equal the commanded v. Seeded RNGs throughout.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -110,6 +112,26 @@ def test_law_matches_literal_equations(pattern):
                     assert np.max(np.abs(g - w), initial=0.0) <= 1e-9 * scale
                 sv = np.linalg.svd(want[3], compute_uv=False)
                 assert law.sigma_min == pytest.approx(sv[-1], rel=1e-9)
+
+
+@pytest.mark.parametrize('pattern', ['PAAAA', 'PAPAA'])
+def test_min_torque_fallback_when_closed_form_declines(pattern, monkeypatch):
+    """When the closed-form least-torque step declines (H ill-conditioned),
+    the law falls back to the least-squares one (the minimum-norm map first,
+    whose Jbar^+ the undamped min-torque path had skipped): same result."""
+    import tspfl_controller.pfl as pfl_module
+    monkeypatch.setattr(pfl_module, '_least_torque_closed_form',
+                        lambda *args: None)
+    robot = Robot.from_pattern(pattern)
+    task = make_task_space('com_polar')
+    rng = np.random.default_rng(2500 + len(pattern))
+    for _ in range(10):
+        q, dq = random_state(rng, robot.n)
+        v = random_v(rng, 2)
+        law = pfl_map(robot, q, dq, task, null_space='min_torque')
+        want = reference_law(robot, q, dq, task, v, null_space='min_torque')
+        for g, w in zip((law.ddq2(v), law.torque(v)), (want[0], want[2])):
+            assert np.max(np.abs(g - w)) <= 1e-9 * max(1.0, np.max(np.abs(w)))
 
 
 @pytest.mark.parametrize('pattern', PATTERNS)
@@ -354,17 +376,43 @@ def test_torque_limits_reported_and_clipped():
     tau, sat = apply_torque_limits([3.0, -1.0, -2.5], [2.0, 2.0, 2.0],
                                    clip=True)
     np.testing.assert_array_equal(tau, [2.0, -1.0, -2.0])
-    robot = Robot.from_pattern('PAAAA')
     task = make_task_space('com_polar')
     q = np.array([1.0, 0.5, -0.5, 0.3, 0.2])
     dq = np.zeros(5)
-    free = task_space_pfl(robot, q, dq, task, [30.0, 5.0])
-    clipped = task_space_pfl(robot, q, dq, task, [30.0, 5.0], clip=True)
-    assert free.saturated.any() and not free.saturated[0]
-    np.testing.assert_array_equal(free.saturated, clipped.saturated)
-    np.testing.assert_array_equal(
-        clipped.tau, np.clip(free.tau, -robot.torque_limits,
-                             robot.torque_limits))
+    # passive joints leading (sliced) and interleaved (gathered)
+    for pattern in ('PAAAA', 'PAPAA'):
+        robot = Robot.from_pattern(pattern)
+        free = task_space_pfl(robot, q, dq, task, [30.0, 5.0])
+        clipped = task_space_pfl(robot, q, dq, task, [30.0, 5.0], clip=True)
+        assert free.saturated.any(), pattern
+        assert not free.saturated[robot.passive].any()
+        assert np.all(clipped.tau[robot.passive] == 0.0)
+        np.testing.assert_array_equal(free.saturated, clipped.saturated)
+        np.testing.assert_array_equal(
+            free.saturated, np.abs(free.tau) > robot.torque_limits)
+        np.testing.assert_array_equal(
+            clipped.tau, np.clip(free.tau, -robot.torque_limits,
+                                 robot.torque_limits))
+
+
+@pytest.mark.parametrize('null_space', NULL_SPACE_MODES)
+@pytest.mark.parametrize('pattern', ['PAAAA', 'PAPAA'])
+def test_hot_path_results_are_complete_frozen_dataclasses(pattern,
+                                                          null_space):
+    """The law builds its results without the dataclass __init__
+    (task_space.frozen_instance): every field is set, equality with a
+    normally built instance holds, and they stay frozen."""
+    robot = Robot.from_pattern(pattern)
+    q, dq = random_state(np.random.default_rng(7), robot.n)
+    sol = task_space_pfl(robot, q, dq, make_task_space('com_polar'),
+                         [0.5, -0.2], null_space=null_space,
+                         ddq2_ref=np.ones(robot.actuated.size))
+    for obj in (sol, sol.law, sol.task):
+        names = [f.name for f in dataclasses.fields(obj)]
+        assert sorted(vars(obj)) == sorted(names), type(obj)
+        assert obj == type(obj)(**{k: getattr(obj, k) for k in names})
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, names[0], None)
 
 
 def test_bad_inputs_raise():

@@ -29,6 +29,13 @@ valid while rank(Jbar) = p (5); Theorem 2 adds alpha (I - Jbar^+ Jbar) q2''_ref
 Everything is affine in v, so :func:`pfl_map` returns the maps
 q2''(v) = Q v + c and tau(v) = G v + g once per state; the planner evaluates
 them for a whole grid of actions at the cost of a matrix product.
+
+Speed (bench/bench_pfl.py; target 50 us a law evaluation): the matrices are
+tiny (p <= 2, n ~ 5), so the cost is numpy's per-call overhead, not flops.
+The per-state path therefore uses ``a.dot(b)`` rather than ``a @ b`` (the
+matmul ufunc's dispatch costs about twice the 2 x 4 product itself: 1.1 vs
+0.5 us, numpy 2.4), slices instead of gathers when the passive joints lead,
+and builds its frozen result objects without the dataclass ``__init__``.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from typing import Optional
 import numpy as np
 import pinocchio as pin
 
-from tspfl_controller.task_space import TaskSpace, TaskState, task_error
+from tspfl_controller.task_space import (TaskSpace, TaskState, frozen_instance,
+                                         task_error)
 from tspfl_sim.dynamics import check_state
 from tspfl_sim.model import Robot
 
@@ -126,32 +134,40 @@ def _eliminate_passive(robot: Robot, M, b, J, drift):
         Mbar = M22 - M21 K, bbar = b2 - M21 k
 
     One (p + n) x (n + 1) array holds [J | J'q'] over [M | b], columns and
-    the M rows reordered passive first; a single product then eliminates
-    the passive columns from every row (few small numpy calls: this runs on
+    the M rows reordered passive first (already so when
+    ``robot.passive_leading``); a single product then eliminates the
+    passive columns from every row (few small numpy calls: this runs on
     every law evaluation).
     """
     P = robot.passive
     if not P.size:
         return J, -drift, M, b, None
     m, n, p = P.size, robot.n, J.shape[0]
-    perm = robot.passive_first
     aug = np.empty((p + n, n + 1))
-    aug[:p, :n] = J.take(perm, 1)
+    if robot.passive_leading:
+        aug[:p, :n] = J
+        aug[p:, :n] = M
+        aug[p:, n] = b
+    else:
+        perm = robot.passive_first
+        aug[:p, :n] = J.take(perm, 1)
+        aug[p:, :n] = M.take(perm, 0).take(perm, 1)
+        aug[p:, n] = b.take(perm)
     aug[:p, n] = drift
-    aug[p:, :n] = M.take(perm, 0).take(perm, 1)
-    aug[p:, n] = b.take(perm)
     if m == 1:
         X = aug[p:p + 1, 1:] / aug[p, 0]
     else:
         X = np.linalg.solve(aug[p:p + m, :m], aug[p:p + m, m:])
-    R = aug[:, m:] - aug[:, :m] @ X      # passive rows of M become 0 here
+    R = aug[:, m:] - aug[:, :m].dot(X)   # passive rows of M become 0 here
     return R[:p, :-1], -R[:p, -1], R[p + m:, :-1], R[p + m:, -1], X
 
 
-def _gram_inverse(A, damping: float):
+def _gram_inverse(A, damping: float, inverse: bool = True):
     """((A A^T + damping^2 I)^-1, sigma_min(A)) in closed form, for A with
     p <= 2 rows and at least as many columns, well conditioned
     (sigma_min^2 / sigma_max^2 >= _CLOSED_FORM_MIN_RATIO2); None otherwise.
+    With ``inverse=False`` the first entry is None (only sigma_min is
+    wanted: the array is not built).
 
     A^T (A A^T)^-1 is then the right Moore-Penrose inverse of (3), and
     A^T (A A^T + damping^2 I)^-1 its damped version.
@@ -159,22 +175,26 @@ def _gram_inverse(A, damping: float):
     p, l = A.shape
     lam2 = damping * damping
     if p == 1 and l >= 1:
-        s2 = float(A[0] @ A[0])
+        s2 = float(A[0].dot(A[0]))
         if not s2 > 0.0:
             return None
-        return np.array([[1.0 / (s2 + lam2)]]), math.sqrt(s2)
+        return (np.array([[1.0 / (s2 + lam2)]]) if inverse else None,
+                math.sqrt(s2))
     if p == 2 and l >= 2:
-        (a, b), (_, d) = (A @ A.T).tolist()
+        (a, b), (_, d) = A.dot(A.T).tolist()
         det = a * d - b * b
         tr = a + d
         if not det > _CLOSED_FORM_MIN_RATIO2 * tr * tr:
             return None
         smax2 = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - det, 0.0))
+        sigma_min = math.sqrt(det / smax2)
+        if not inverse:
+            return None, sigma_min
         a += lam2
         d += lam2
         det_d = a * d - b * b
         Gi = np.array([[d / det_d, -b / det_d], [-b / det_d, a / det_d]])
-        return Gi, math.sqrt(det / smax2)
+        return Gi, sigma_min
     return None
 
 
@@ -224,17 +244,22 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
     p, l = Jbar.shape
     min_torque = null_space == 'min_torque' and l > p
     Z = None
-    gram = _gram_inverse(Jbar, damping)
+    # the undamped min-torque closed form needs only sigma_min of Jbar
+    lazy = min_torque and damping == 0.0
+    gram = _gram_inverse(Jbar, damping, inverse=not lazy)
     if gram is not None and gram[1] >= rank_threshold:
         Gi, sigma_min = gram
         if min_torque:
             out = _least_torque_closed_form(robot, q, Jbar, Mbar, bbar, w0,
                                             Gi, damping)
             if out is not None:
-                return PflMap(robot=robot, Q=out[0], c=out[1], G=out[2],
-                              g=out[3], task=ts, sigma_min=sigma_min,
-                              rank_ok=True, Jbar=Jbar, X=X)
-        Q = Jbar.T @ Gi
+                return frozen_instance(
+                    PflMap, robot=robot, Q=out[0], c=out[1], G=out[2],
+                    g=out[3], task=ts, sigma_min=sigma_min, rank_ok=True,
+                    Jbar=Jbar, X=X)
+            if lazy:
+                Gi = _gram_inverse(Jbar, damping)[0]
+        Q = Jbar.T.dot(Gi)
     else:
         # SVD path. Z is an exact orthonormal basis of null(Jbar), empty
         # when p >= l.
@@ -250,7 +275,7 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
         Q = (Vh[:k].T * inv_s) @ Uj[:, :k].T
         Z = Vh[k:].T
     # Theorem 1 (3): q2'' = Jbar^+ (v + w0) = Q v + c
-    c = Q @ w0
+    c = Q.dot(w0)
     if null_space == 'reference' and l > p:
         if ddq2_ref is None:
             raise ValueError("ddq2_ref: needed for null_space='reference'")
@@ -260,13 +285,14 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
         # (11): + alpha (I - Jbar^+ Jbar) ddq2_ref
         c = c + alpha * (ref - Q @ (Jbar @ ref))
     # (6) into (2): tau = Mbar q2'' + bbar
-    G = Mbar @ Q
-    g = Mbar @ c + bbar
+    G = Mbar.dot(Q)
+    g = Mbar.dot(c) + bbar
     if min_torque:
         Q, c, G, g = _least_torque_lstsq(Jbar, Mbar, bbar, Q, c, G, g, Z)
-    return PflMap(robot=robot, Q=Q, c=c, G=G, g=g, task=ts,
-                  sigma_min=sigma_min, rank_ok=sigma_min >= rank_threshold,
-                  Jbar=Jbar, X=X)
+    return frozen_instance(PflMap, robot=robot, Q=Q, c=c, G=G, g=g, task=ts,
+                           sigma_min=sigma_min,
+                           rank_ok=sigma_min >= rank_threshold, Jbar=Jbar,
+                           X=X)
 
 
 # Theorem 2 with the null-space term of least |tau|, for every v.
@@ -283,22 +309,26 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
 
 def _least_torque_closed_form(robot, q, Jbar, Mbar, bbar, w0, Gi, damping):
     """(Q, c, G, g) of least torque, or None when H is poorly conditioned."""
-    A = robot.actuated
     Minv = pin.computeMinverse(robot.model, robot.data, q)
-    Mbar_inv = Minv.take(A, 0).take(A, 1)
-    H = Jbar @ Mbar_inv
+    if robot.passive_leading:
+        m = robot.passive.size
+        Mbar_inv = Minv[m:, m:]
+    else:
+        A = robot.actuated
+        Mbar_inv = Minv.take(A, 0).take(A, 1)
+    H = Jbar.dot(Mbar_inv)
     gram = _gram_inverse(H, 0.0)
     if gram is None:
         return None
-    Hp = H.T @ gram[0]
+    Hp = H.T.dot(gram[0])
     if damping > 0.0:
         D = np.eye(Jbar.shape[0]) - (damping * damping) * Gi
-        G = Hp @ D
-        g = Hp @ (D @ w0 + H @ bbar)
+        G = Hp.dot(D)
+        g = Hp.dot(D.dot(w0) + H.dot(bbar))
     else:
         G = Hp
-        g = Hp @ (w0 + H @ bbar)
-    return Mbar_inv @ G, Mbar_inv @ (g - bbar), G, g
+        g = Hp.dot(w0 + H.dot(bbar))
+    return Mbar_inv.dot(G), Mbar_inv.dot(g - bbar), G, g
 
 
 def _least_torque_lstsq(Jbar, Mbar, bbar, Q, c, G, g, Z):
@@ -342,19 +372,21 @@ def task_space_pfl(robot: Robot, q, dq, task: TaskSpace, v, *,
     law = pfl_map(robot, q, dq, task, **options)
     v = np.asarray(v, dtype=float).reshape(-1)
     p = law.G.shape[1]
-    if v.shape != (p,) or (not math.isfinite(v.sum())
+    # (finite-sum test first, as in check_state)
+    if v.shape != (p,) or (not math.isfinite(sum(v.tolist()))
                            and not np.isfinite(v).all()):
         raise ValueError(f'v: need {p} finite values, got {v}')
-    A = robot.actuated
-    tau_a, sat = apply_torque_limits(law.G @ v + law.g,
-                                     robot.torque_limits.take(A), clip=clip)
     tau = np.zeros(robot.n)
-    tau[A] = tau_a
-    saturated = np.zeros(robot.n, dtype=bool)
-    saturated[A] = sat
-    return PflSolution(tau=tau, saturated=saturated,
-                       sigma_min=law.sigma_min, rank_ok=law.rank_ok,
-                       task=law.task, law=law, v=v)
+    if robot.passive_leading:
+        tau[robot.passive.size:] = law.G.dot(v) + law.g
+    else:
+        tau[robot.actuated] = law.G.dot(v) + law.g
+    # limits over all n joints: a passive joint has limit 0 and torque
+    # exactly 0, so it is never saturated and clipping leaves it 0
+    tau, saturated = apply_torque_limits(tau, robot.torque_limits, clip=clip)
+    return frozen_instance(PflSolution, tau=tau, saturated=saturated,
+                           sigma_min=law.sigma_min, rank_ok=law.rank_ok,
+                           task=law.task, law=law, v=v)
 
 
 def apply_torque_limits(tau, limits, *, clip: bool):

@@ -20,6 +20,18 @@ from tspfl_sim.dynamics import check_state
 from tspfl_sim.model import Robot
 
 
+def frozen_instance(cls, **fields):
+    """An instance of the frozen dataclass ``cls`` from all its fields,
+    without its generated ``__init__`` (which sets each field through
+    ``object.__setattr__``, ~0.15 us a field): for result objects built on
+    every law evaluation. The instance is as frozen as any other; every
+    field must be given (tests check the hot-path results are complete).
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
 @dataclass(frozen=True)
 class TaskState:
     """y (p,), y' (p,), J (p x n) and the drift J' q' (p,) at one state."""
@@ -51,6 +63,20 @@ class TaskSpace:
         raise NotImplementedError
 
 
+_ZERO_ACC: Dict[int, np.ndarray] = {}
+
+
+def _zero_acc(n: int) -> np.ndarray:
+    """A read-only q'' = 0 of size n (the drift is the point's acceleration
+    at q'' = 0); cached, as this runs on every law evaluation."""
+    z = _ZERO_ACC.get(n)
+    if z is None:
+        z = np.zeros(n)
+        z.flags.writeable = False
+        _ZERO_ACC[n] = z
+    return z
+
+
 def _planar_point(robot: Robot, q, dq, point: str):
     """A point of the chain in the motion plane, as (s, d): s horizontal (world
     y), d downward (-z). Returns (s, d), (s', d') and the drift (s''0, d''0)
@@ -60,13 +86,13 @@ def _planar_point(robot: Robot, q, dq, point: str):
     model, data = robot.model, robot.data
     if point == 'com':
         _, s, z = pin.centerOfMass(model, data, q, dq,
-                                   np.zeros(robot.n)).tolist()
+                                   _zero_acc(robot.n)).tolist()
         _, ds, dz = data.vcom[0].tolist()
         _, dds, ddz = data.acom[0].tolist()
         # the kinematics and subtree COMs are current (centerOfMass above)
         Jyz = pin.jacobianCenterOfMass(model, data)[1:]
     elif point == 'tip':
-        pin.forwardKinematics(model, data, q, dq, np.zeros(robot.n))
+        pin.forwardKinematics(model, data, q, dq, _zero_acc(robot.n))
         frame = robot.tip_frame
         frame_ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         _, s, z = pin.updateFramePlacement(model, data,
@@ -125,21 +151,26 @@ class PointPolar(TaskSpace):
         r = math.sqrt(r2)
         c = d * ds - s * dd
         e = s * ds + d * dd
-        rows, W = [], []       # rows: (y, y', drift) per coordinate
+        # one row per coordinate: y, y', drift, then the weights of the
+        # (y, z) Jacobian rows (one array for all: this runs on every law
+        # evaluation)
+        rows = []
         for k in self.coords:
             if k == 'angle':
+                # J_angle = (d J_s - s J_d) / r^2 with J_s = J_y, J_d = -J_z
                 rows.append((math.atan2(s, d), c / r2,
                              (d * dds0 - s * ddd0) / r2
-                             - 2.0 * c * e / (r2 * r2)))
-                # J_angle = (d J_s - s J_d) / r^2 with J_s = J_y, J_d = -J_z
-                W.append((d / r2, s / r2))
+                             - 2.0 * c * e / (r2 * r2),
+                             d / r2, s / r2))
             else:
+                # (s J_s + d J_d) / r
                 rows.append((r, e / r,
                              (s * dds0 + d * ddd0 + ds * ds + dd * dd) / r
-                             - e * e / (r2 * r)))
-                W.append((s / r, -d / r))     # (s J_s + d J_d) / r
-        y, dy, drift = np.array(rows).T
-        return TaskState(y, dy, np.array(W) @ Jyz, drift)
+                             - e * e / (r2 * r),
+                             s / r, -d / r))
+        t = np.array(rows)                # (p, 5)
+        return frozen_instance(TaskState, y=t[:, 0], dy=t[:, 1],
+                               J=t[:, 3:].dot(Jyz), drift=t[:, 2])
 
 
 class JointCoordinates(TaskSpace):

@@ -156,7 +156,8 @@ class Robot:
         data: a ``pinocchio.Data`` scratch for this instance (one per thread:
             use :meth:`copy` for another consumer).
         passive, actuated: index arrays of the P and A joints (any pattern);
-            passive_first: both, concatenated.
+            passive_first: both, concatenated; passive_leading: whether
+            the passive joints are the first ones (passive_first = 0..n-1).
         torque_limits: (n,) N m, 0 on passive joints.
         tip_frame: Pinocchio frame id of the end effector (last link's end).
     """
@@ -170,6 +171,11 @@ class Robot:
                                   if c == 'A'], dtype=int)
         #: joint indices, passive first then actuated (each in joint order)
         self.passive_first = np.concatenate([self.passive, self.actuated])
+        #: the passive joints are the first m (pattern P..PA..A, or no
+        #: passive joint): passive_first is the identity and the actuated
+        #: joints are the slice m: (hot paths then slice instead of gather)
+        self.passive_leading = bool(np.array_equal(
+            self.passive, np.arange(self.passive.size)))
         self.torque_limits = np.zeros(self.n)
         self.torque_limits[self.actuated] = spec.torque_limits
         self.model = _build_pinocchio(spec)
