@@ -37,7 +37,7 @@ from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 
 #: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
-NODE_DEFAULTS = SearchOptions(torque_margin=0.3, max_time=60.0)
+NODE_DEFAULTS = SearchOptions(max_time=60.0)
 
 SEARCH_DESCRIPTIONS = {
     'task': "task space: 'com_polar' (theta_com, r_com), 'theta_com' or "
@@ -105,6 +105,10 @@ class PlannerNode(Node):
         self.declare_parameter(
             'seed', 0, ParameterDescriptor(
                 description='seed used when a request leaves it at 0'))
+        self.declare_parameter(
+            'attempts', 3, ParameterDescriptor(
+                description='searches with seeds seed, seed+1, ... until one '
+                            'plan passes both checks, within the time budget'))
         self.publisher = self.create_publisher(
             SwingUpPlan, 'plan',
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -221,9 +225,11 @@ class PlannerNode(Node):
         self.get_logger().info(
             f'planning from q0={np.round(q0, 3).tolist()} to level '
             f'{opts.goal.level} (seed {seed}, at most {opts.max_time:.1f} s)')
+        attempts = int(self.get_parameter('attempts').value)
         outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
                                 verify=verify, params=self.chain,
-                                should_stop=lambda: self._stopping)
+                                should_stop=lambda: self._stopping,
+                                attempts=max(1, attempts))
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message
@@ -231,7 +237,7 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(),
                         frame_id='pivot')
         if outcome.plan is not None:
-            resp.plan = plan_to_msg(self.robot, outcome, seed=seed,
+            resp.plan = plan_to_msg(self.robot, outcome, seed=outcome.seed,
                                     header=header, verify_step=verify.fine_step,
                                     segment_tolerance=verify.segment_tolerance)
         log = self.get_logger().info if outcome.success else \

@@ -31,7 +31,9 @@ ERROR_INTERNAL = 7
 @dataclass(frozen=True)
 class VerifyOptions:
     fine_step: float = 1e-3           # s, Pinocchio RK4 step of both checks
-    segment_tolerance: float = 1e-3   # rad and rad/s at each knot
+    segment_tolerance: float = 5e-3   # rad and rad/s at each knot (RK4 at
+    # the 5 ms search step vs 1 ms drifts up to a few 1e-3 in the fastest
+    # segments; tracking errors in closed loop are ten times larger)
     closed_loop: bool = True          # run check (b)
     control_period: float = 2e-3      # s, tracking law rate in check (b)
     hold: float = 0.5                 # s after the plan, holding its target
@@ -48,6 +50,7 @@ class PlanOutcome:
     segments: Optional[SegmentReport] = None
     closed_loop: Optional[ClosedLoopReport] = None
     planning_time: float = 0.0         # s, search plus verification
+    seed: int = 0                      # the seed of the returned plan
 
 
 def validate_start(robot: Robot, q0, dq0):
@@ -68,16 +71,42 @@ def validate_start(robot: Robot, q0, dq0):
 def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   verify: VerifyOptions = VerifyOptions(),
                   params: Optional[kernels.ChainParams] = None,
-                  should_stop=None) -> PlanOutcome:
+                  should_stop=None, attempts: int = 1) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
     checks. A plan failing (a) is returned with ERROR_VERIFICATION_FAILED;
     one failing (b) with ERROR_CLOSED_LOOP_FAILED; both with the plan.
+    With ``attempts`` > 1, a failed attempt is followed by another with the
+    next seed while ``opts.max_time`` (the budget of all attempts together)
+    lasts; each attempt is a function of its seed (how many attempts fit
+    in the budget depends on the machine).
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
     opts.validate()
+    if attempts < 1:
+        raise ValueError(f'attempts: must be >= 1, got {attempts}')
+    outcome, used = None, seed
+    for k in range(attempts):
+        left = opts.max_time - (time.perf_counter() - t0)
+        if k > 0 and (left <= 0.0 or (should_stop and should_stop())):
+            break
+        used = seed + k
+        outcome = _attempt(robot, q0, dq0, opts.with_overrides(
+            max_time=max(left, 1e-3)), used, verify, params, should_stop)
+        if outcome.success:
+            break
+    outcome.planning_time = time.perf_counter() - t0
+    if used != seed:
+        outcome.message = f'attempt {used - seed + 1} (seed {used}): ' \
+            f'{outcome.message}'
+    outcome.seed = used
+    return outcome
+
+
+def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
+    t0 = time.perf_counter()
     result = search(robot, q0, dq0, opts, seed=seed, params=params,
                     should_stop=should_stop)
     plan = densify(robot, result, params)

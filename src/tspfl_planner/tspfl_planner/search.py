@@ -52,7 +52,7 @@ class SearchOptions:
     step_duration: float = 0.15         # dT, s, torque held per action
     substep: float = 0.005              # s, RK4 step inside dT
     law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
-    action_grid: str = 'least_torque'   # 'least_torque' (centred) | 'fixed'
+    action_grid: str = 'least_torque'   # 'least_torque' | 'feasible' | 'fixed'
     action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
     damping: float = 1e-4               # damped pseudo-inverse lambda
     torque_margin: float = 0.0          # plan within (1 - margin) * limit
@@ -94,8 +94,8 @@ class SearchOptions:
             bad('task', f'must be one of {sorted(PLANNING_TASKS)}')
         if self.law not in ('min_torque', 'min_norm'):
             bad('law', "must be 'min_torque' or 'min_norm'")
-        if self.action_grid not in ('least_torque', 'fixed'):
-            bad('action_grid', "must be 'least_torque' or 'fixed'")
+        if self.action_grid not in ('least_torque', 'feasible', 'fixed'):
+            bad('action_grid', "must be 'least_torque', 'feasible' or 'fixed'")
         if not 1 <= self.actions_per_dim <= 101:
             bad('actions_per_dim', 'must be in 1..101')
         if not 1 <= self.depth_limit <= 100000:
@@ -299,6 +299,15 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
                                  law=opts.law, damping=opts.damping)
         if opts.action_grid == 'least_torque':
             v = maps.least_torque_actions()[:, None, :] + offsets[None]
+        elif opts.action_grid == 'feasible':
+            # centred on the least-torque action and stretched, per node and
+            # task axis, to the extent the torque limits allow along it
+            # (action_half_width is then a fraction of that extent)
+            centre = maps.least_torque_actions()
+            rest = np.abs(np.einsum('blp,bp->bl', maps.G, centre) + maps.g)
+            room = np.maximum(limits - rest, 0.0)[:, :, None]
+            extent = np.min(room / np.maximum(np.abs(maps.G), 1e-12), axis=1)
+            v = centre[:, None, :] + offsets[None] * extent[:, None, :]
         else:
             v = np.broadcast_to(offsets, (q.shape[0],) + offsets.shape)
         tau_a = np.einsum('blp,bap->bal', maps.G, v) + maps.g[:, None, :]
