@@ -98,10 +98,13 @@ def _load_baseline(root):
 
 
 def _law_cases(Robot, make_task_space, pfl_map, task_space_pfl):
+    """(robot, task, [(name, fn(q, dq))]): the law cases held to the
+    target, built from the given implementation (this tree's or a
+    baseline's)."""
     robot = Robot.from_pattern('PAAAA')
     task = make_task_space('com_polar')
     v = np.array([0.5, -0.2])
-    return robot, [
+    return robot, task, [
         ("pfl_map, null_space='none'          (law)",
          lambda q, dq: pfl_map(robot, q, dq, task)),
         ("pfl_map, null_space='min_torque'    (law)",
@@ -116,8 +119,9 @@ def _law_cases(Robot, make_task_space, pfl_map, task_space_pfl):
 
 def compare(root, number, repeat):
     """Baseline vs current law cases, interleaved round by round."""
-    old_robot, old = _law_cases(*_load_baseline(root))
-    robot, new = _law_cases(Robot, make_task_space, pfl_map, task_space_pfl)
+    _, _, old = _law_cases(*_load_baseline(root))
+    robot, _, new = _law_cases(Robot, make_task_space, pfl_map,
+                               task_space_pfl)
     states = _states(robot)
     load = os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan')
     print(f'before = {root}, after = this tree; {repeat} interleaved rounds '
@@ -152,28 +156,18 @@ def main(argv=None):
     if args.baseline:
         return compare(args.baseline, args.number, args.repeat)
 
-    robot = Robot.from_pattern('PAAAA')
-    task = make_task_space('com_polar')
+    robot, task, law_cases = _law_cases(Robot, make_task_space, pfl_map,
+                                        task_space_pfl)
     model, data = robot.model, robot.data
     states = _states(robot)
-    v = np.array([0.5, -0.2])
     tau = robot.full_torque([0.3, -0.2, 0.1, 0.05])
     for q, dq in states:     # the law must be valid at the benchmark states
         assert pfl_map(robot, q, dq, task).rank_ok
 
-    cases = [
-        ('harness only (state lookup, empty call)',
-         lambda q, dq: None, False),
-        ("pfl_map, null_space='none'          (law)",
-         lambda q, dq: pfl_map(robot, q, dq, task), True),
-        ("pfl_map, null_space='min_torque'    (law)",
-         lambda q, dq: pfl_map(robot, q, dq, task, null_space='min_torque'),
-         True),
-        ("task_space_pfl, 'none' (law + tau(v), limits)",
-         lambda q, dq: task_space_pfl(robot, q, dq, task, v), True),
-        ("task_space_pfl, 'min_torque'",
-         lambda q, dq: task_space_pfl(robot, q, dq, task, v,
-                                      null_space='min_torque'), True),
+    cases = [('harness only (state lookup, empty call)',
+              lambda q, dq: None, False)]
+    cases += [(name, fn, True) for name, fn in law_cases]
+    cases += [
         ("pfl_map, 'min_torque', damping=1e-4",
          lambda q, dq: pfl_map(robot, q, dq, task, null_space='min_torque',
                                damping=1e-4), False),
