@@ -28,7 +28,7 @@ from tspfl_sim.model import Robot
 
 PAPER_SIMULATIONS = 1.9e6
 
-TUNED = SearchOptions(torque_margin=0.1)
+TUNED = SearchOptions()
 #: (label, pattern, options, robot keyword arguments)
 CONFIGS = [
     ('AAAAA tuned', 'AAAAA', TUNED, {}),
@@ -37,14 +37,18 @@ CONFIGS = [
     ('PAAAA paper-literal', 'PAAAA', SearchOptions.paper_literal(), {}),
     ('PAAAA fast (N=7, K=1)', 'PAAAA',
      TUNED.with_overrides(actions_per_dim=7, branching=1.0), {}),
+    ('PAAAA feasible grid', 'PAAAA', TUNED.with_overrides(
+        action_grid='feasible', action_half_width=(1.0, 1.0)), {}),
     ('PAPAA tuned', 'PAPAA', TUNED, {}),
     ('PAPAA paper-literal', 'PAPAA', SearchOptions.paper_literal(), {}),
     ('PAPAP tuned', 'PAPAP', TUNED, {}),
     ('PAPAP paper-literal', 'PAPAP', SearchOptions.paper_literal(), {}),
     ('PAAAA level 2', 'PAAAA', TUNED.with_overrides(
         depth_limit=200, goal=TUNED.goal.__class__(level=2)), {}),
-    ('PA Acrobot (1-DOF theta_com)', 'PA',
-     TUNED.with_overrides(task='theta_com', action_half_width=(1.5,)), {}),
+    ('PA Acrobot, theta_com', 'PA', TUNED.with_overrides(
+        task='theta_com', action_half_width=(1.5,), depth_limit=200), {}),
+    ('PA Acrobot, theta_end', 'PA', TUNED.with_overrides(
+        task='theta_end', action_half_width=(1.5,), depth_limit=200), {}),
     ('PAA 3-link', 'PAA', TUNED, {}),
     ('PAAAAAA 7-link', 'PAAAAAA', TUNED, {}),
     ('PAAAA 1-DOF theta_com', 'PAAAA',

@@ -5,12 +5,18 @@ import re
 
 import pytest
 
+from conftest import HELPERS
+
 pytestmark = pytest.mark.ros
 
-# A robot whose swing-up plans in seconds on 2 cores (a stronger PAAAA); the
-# paper robot's search takes tens of seconds (bench/plan_bench.py).
-FAST_ROBOT = ['-p', 'robot.pattern:=PAAAA', '-p', 'robot.torque_limit:=[5.0]',
-              '-p', 'search.max_time:=60.0']
+# A configuration that plans and verifies in seconds on 2 cores: the paper's
+# Acrobot experiment robot class (PA, 2 N m) with the 1-DOF theta_com task.
+# The paper's 5-link robot takes tens of seconds per search and verifies on
+# a minority of seeds (bench/plan_bench.py, README).
+FAST_ROBOT = ['-p', 'robot.pattern:=PA', '-p', 'search.task:=theta_com',
+              '-p', 'search.action_half_width:=[1.5]',
+              '-p', 'search.depth_limit:=200', '-p', 'search.max_time:=120.0',
+              '-p', 'attempts:=4']
 SMALL_SEARCH = ['-p', 'search.actions_per_dim:=5', '-p',
                 'search.nodes_per_depth:=40', '-p', 'search.depth_limit:=6']
 
@@ -35,17 +41,27 @@ def test_plan_over_dds_is_verified(launch, tmp_path):
     text = c.output()
     assert rc == 0, c.describe() + planner.describe()
     assert 'success: True (ERROR_NONE)' in text
-    assert re.search(r'verified: segments True .* closed loop True', text)
+    assert re.search(r'verified: segments True .* closed loop True '
+                     r'\(level [123]\)', text)
     plan = json.loads(out.read_text())
-    assert plan['joint_pattern'] == 'PAAAA'
+    assert plan['joint_pattern'] == 'PA'
     n = len(plan['joint_names'])
     # passive torques exactly zero, actuated within the limit
     for effort in plan['effort']:
         assert len(effort) == n and effort[0] == 0.0
-        assert max(abs(e) for e in effort[1:]) <= 5.0
+        assert abs(effort[1]) <= 2.0
     assert plan['statistics']['goal_level_reached'] >= 1
     assert plan['statistics']['final_goal_error'] < 0.1
     assert plan['time'] == sorted(plan['time'])
+    # the verified plan was published on /plan, transient-local: a late
+    # subscriber still receives it
+    listener = launch.script(HELPERS / 'plan_listener.py', '--timeout', '30')
+    assert listener.wait(timeout=60.0) == 0, listener.describe()
+    line = re.search(r'^PLAN (\w+) (\d+) (\d+) (\d)', listener.output(),
+                     re.M)
+    assert line and line.group(1) == 'PA'
+    assert int(line.group(2)) == len(plan['time'])
+    assert int(line.group(3)) == plan['seed']
     assert planner.is_running()
 
 
@@ -82,14 +98,20 @@ def test_bad_requests_are_answered_and_node_keeps_serving(launch):
 def test_second_request_while_planning_is_refused(launch):
     planner = start_planner(launch, '-p', 'search.depth_limit:=400',
                             '-p', 'search.max_time:=20.0',
-                            '-p', 'goal.level:=3')
+                            '-p', 'goal.level:=3', '-p', 'attempts:=1')
     first = client(launch, '--seed', '2', name='first')
     planner.wait_for_output(r'planning from', timeout=60.0)
+    # while it plans, the node answers its parameter service ...
+    param = launch.script(HELPERS / 'param_get.py', '--node', 'planner',
+                          '--name', 'robot.pattern', '--timeout', '15')
+    assert param.wait(timeout=30.0) == 0, param.describe()
+    assert 'VALUE PAAAA' in param.output()
+    # ... and refuses a second request at once, with the reason
     second = client(launch, '--seed', '3', name='second')
     assert second.wait(timeout=60.0) == 1, second.describe()
     assert 'ERROR_BUSY' in second.output()
-    # the node kept answering while planning; the first request ends on
-    # its time limit with a clear reason
+    assert first.is_running(), 'the first request should still be planning'
+    # the first request ends on its time limit with a clear reason
     assert first.wait(timeout=120.0) == 1, first.describe()
-    assert 'timed out' in first.output() or 'ERROR_NO_PLAN' in first.output()
+    assert 'ERROR_TIMEOUT' in first.output() and 'timed out' in first.output()
     assert planner.is_running()
