@@ -89,9 +89,9 @@ def test_batch_rk4_matches_pinocchio_rk4(pattern):
     q, dq = random_states(robot, rng, 6)
     tau = np.zeros_like(q)
     tau[:, robot.actuated] = rng.uniform(-2, 2, (len(q), robot.actuated.size))
-    q1, dq1, ok, steps, h = kernels.simulate_batch(p, q, dq, tau,
-                                                   duration=0.15, substep=0.01)
-    assert h == pytest.approx(0.01) and np.all(steps == 0)
+    q1, dq1, ok, steps, counts = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.15, substep=0.01)
+    assert np.all(counts == 15) and np.all(steps == 0)
     assert ok.all()
     for b in range(len(q)):
         qq, vv = q[b].copy(), dq[b].copy()
@@ -100,7 +100,7 @@ def test_batch_rk4_matches_pinocchio_rk4(pattern):
         np.testing.assert_allclose(q1[b], qq, atol=1e-11)
         np.testing.assert_allclose(dq1[b], vv, atol=1e-10)
     dense_q, dense_dq = kernels.simulate_dense(p, q[0], dq[0], tau[0],
-                                               duration=0.15, substep=0.01)
+                                               duration=0.15, substeps=15)
     assert dense_q.shape == (16, robot.n)
     np.testing.assert_array_equal(dense_q[-1], q1[0])
     np.testing.assert_array_equal(dense_dq[-1], dq1[0])
@@ -139,16 +139,35 @@ def test_goal_met_between_knots_stops_the_child():
     tau = np.zeros((1, 2))
     r = robot.straight_com_radius()
     goal = kernels.goal_vector(0.05, 0.8 * r)
-    q1, dq1, ok, steps, h = kernels.simulate_batch(
+    q1, dq1, ok, steps, counts = kernels.simulate_batch(
         p, q, dq, tau, duration=0.3, substep=0.005, goal=goal)
-    assert ok[0] and 0 < steps[0] < 60
+    assert ok[0] and 0 < steps[0] < 60 and counts[0] == 60
+    h = 0.3 / counts[0]
     y, _, _, _ = kernels.point_polar_batch(p, q1, dq1, 'com',
                                            ('angle', 'radius'))
     assert np.pi - abs(y[0, 0]) < 0.05
     dense_q, _ = kernels.simulate_dense(p, q[0], dq[0], tau[0],
-                                        duration=steps[0] * h, substep=0.005)
+                                        duration=steps[0] * h,
+                                        substeps=steps[0])
     np.testing.assert_allclose(dense_q[-1], q1[0], atol=1e-12)
     # one substep earlier the goal was not met
     y_prev, _, _, _ = kernels.point_polar_batch(
         p, dense_q[-2:-1], dense_q[-2:-1] * 0, 'com', ('angle', 'radius'))
     assert np.pi - abs(y_prev[0, 0]) >= 0.05
+
+
+def test_fast_children_get_shorter_substeps():
+    """RK4 substeps shrink where joints turn fast, and the result then
+    matches Pinocchio's RK4 at that step."""
+    robot = Robot.from_pattern('PAAAA')
+    p = kernels.chain_params(robot)
+    q = np.zeros((2, 5))
+    dq = np.array([[0.5, 0, 0, 0, 0], [0, 0, 0, 30.0, -20.0]])
+    tau = np.zeros((2, 5))
+    q1, dq1, ok, _, counts = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.15, substep=0.005, angle_step=0.1)
+    assert counts[0] == 30 and counts[1] >= 45   # 0.15 s x 30 rad/s / 0.1
+    qq, vv = q[1].copy(), dq[1].copy()
+    for _ in range(counts[1]):
+        qq, vv = rk4_step(robot, qq, vv, tau[1], 0.15 / counts[1])
+    np.testing.assert_allclose(q1[1], qq, atol=1e-10)

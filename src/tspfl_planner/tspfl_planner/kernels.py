@@ -340,12 +340,34 @@ def _rk4_child(q, dq, tau, dt, substeps, inertia, beta, ggamma, lower, upper,
     return 0
 
 
+@numba.njit(cache=True, nogil=True)
+def _substep_count(q, dq, tau, duration, base, angle_step, inertia, beta,
+                   ggamma):
+    """RK4 substeps for one segment: at least ``base``, and enough that no
+    joint is expected to turn more than ``angle_step`` rad in one substep
+    (speed estimated as |q'| + |q''| duration at the segment's start). RK4's
+    error grows with (speed x step)^4: whirling links need shorter steps."""
+    n = q.shape[0]
+    acc = np.empty(n)
+    _accel(q, dq, tau, inertia, beta, ggamma, acc, np.empty(n), np.empty(n),
+           np.empty((n, n)), np.empty(n))
+    speed = 0.0
+    for i in range(n):
+        speed = max(speed, abs(dq[i]) + abs(acc[i]) * duration)
+    need = int(np.ceil(duration * speed / angle_step - 1e-9))
+    return max(base, need)
+
+
 @numba.njit(parallel=True, cache=True, nogil=True)
-def _simulate_children(q, dq, tau, dt, substeps, inertia, beta, ggamma,
-                       lower, upper, max_speed, w, goal, status):
+def _simulate_children(q, dq, tau, duration, base, angle_step, inertia, beta,
+                       ggamma, lower, upper, max_speed, w, goal, status,
+                       counts):
     dummy = np.empty((1, 1))
     for c in numba.prange(q.shape[0]):
-        status[c] = _rk4_child(q[c], dq[c], tau[c], dt, substeps, inertia,
+        m = _substep_count(q[c], dq[c], tau[c], duration, base, angle_step,
+                           inertia, beta, ggamma)
+        counts[c] = m
+        status[c] = _rk4_child(q[c], dq[c], tau[c], duration / m, m, inertia,
                                beta, ggamma, lower, upper, max_speed, w, goal,
                                False, dummy, dummy)
 
@@ -361,33 +383,37 @@ def goal_vector(theta_tolerance, r_min, straight_tolerance=np.inf,
 
 
 def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
-                   substep: float, lower=None, upper=None,
-                   max_speed: float = np.inf, goal=NO_GOAL):
+                   substep: float, angle_step: float = np.inf, lower=None,
+                   upper=None, max_speed: float = np.inf, goal=NO_GOAL):
     """RK4 with tau (C, n) held for ``duration`` s in substeps of at most
-    ``substep`` s. Returns (q, dq, ok, steps, dt): ok is False where a state
-    left [lower, upper] (rad, per joint; default: the joint limits), a joint
-    turned faster than ``max_speed`` (rad/s) at a substep, or went
-    non-finite; steps[c] > 0 where child c met ``goal`` (a
-    :func:`goal_vector`) after that many substeps of dt s, and stopped there.
+    ``substep`` s, and shorter where a joint would turn more than
+    ``angle_step`` rad per substep. Returns (q, dq, ok, steps, counts):
+    ok is False where a state left [lower, upper] (rad, per joint; default:
+    the joint limits), a joint turned faster than ``max_speed`` (rad/s) at a
+    substep, or went non-finite; counts[c] is child c's number of substeps
+    (each duration / counts[c] s); steps[c] > 0 where child c met ``goal``
+    (a :func:`goal_vector`) after that many substeps, and stopped there.
     """
-    substeps = max(1, int(np.ceil(duration / substep - 1e-9)))
-    dt = duration / substeps
+    base = max(1, int(np.ceil(duration / substep - 1e-9)))
     q = np.array(q, dtype=float, order='C', copy=True)
     dq = np.array(dq, dtype=float, order='C', copy=True)
     tau = np.ascontiguousarray(tau, dtype=float)
     lower = -p.position_limits if lower is None else np.asarray(lower, float)
     upper = p.position_limits if upper is None else np.asarray(upper, float)
     status = np.empty(q.shape[0], dtype=np.int64)
-    _simulate_children(q, dq, tau, dt, substeps, p.inertia, p.beta,
-                       p.gravity * p.gamma, lower, upper, float(max_speed),
-                       p.com_weights, np.asarray(goal, dtype=float), status)
-    return q, dq, status >= 0, np.maximum(status, 0), dt
+    counts = np.empty(q.shape[0], dtype=np.int64)
+    _simulate_children(q, dq, tau, float(duration), base, float(angle_step),
+                       p.inertia, p.beta, p.gravity * p.gamma, lower, upper,
+                       float(max_speed), p.com_weights,
+                       np.asarray(goal, dtype=float), status, counts)
+    return q, dq, status >= 0, np.maximum(status, 0), counts
 
 
 def simulate_dense(p: ChainParams, q0, dq0, tau, *, duration: float,
-                   substep: float):
-    """One segment, every substep recorded: (k+1, n) q and dq, from q0."""
-    substeps = max(1, int(np.ceil(duration / substep - 1e-9)))
+                   substeps: int):
+    """One segment of ``substeps`` RK4 steps, every one recorded: (k+1, n)
+    q and dq, from q0."""
+    substeps = int(substeps)
     dt = duration / substeps
     q = np.array(q0, dtype=float)
     dq = np.array(dq0, dtype=float)

@@ -47,7 +47,7 @@ def densify(robot, result: SearchResult, params=None) -> Plan:
         span = result.t[i + 1] - result.t[i]
         q_seg, dq_seg = kernels.simulate_dense(
             p, result.q[i], result.dq[i], result.tau[i], duration=span,
-            substep=opts.substep)
+            substeps=result.substeps[i])
         k = q_seg.shape[0] - 1
         qs.append(q_seg[1:])
         dqs.append(dq_seg[1:])

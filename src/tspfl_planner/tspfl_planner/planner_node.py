@@ -47,7 +47,9 @@ SEARCH_DESCRIPTIONS = {
     'branching': 'K: leaves kept per depth B = K N^p when nodes_per_depth = 0',
     'nodes_per_depth': 'B, leaves kept per depth (0 = K N^p)',
     'step_duration': 's, dT: how long each action is held',
-    'substep': 's, RK4 step inside dT',
+    'substep': 's, longest RK4 step inside dT',
+    'substep_angle': 'rad a joint may turn in one RK4 step (shorter steps '
+                     'for fast joints)',
     'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
            "(Theorem 1, the paper's)",
     'action_grid': "'least_torque' (grid centred per node on its least-torque"
@@ -156,7 +158,7 @@ class PlannerNode(Node):
         kernels.simulate_batch(self.chain, np.zeros((1, n)), np.zeros((1, n)),
                                tau, duration=0.01, substep=0.01)
         kernels.simulate_dense(self.chain, np.zeros(n), np.zeros(n), tau[0],
-                               duration=0.01, substep=0.01)
+                               duration=0.01, substeps=1)
         kernels.forward_dynamics_batch(self.chain, np.zeros((1, n)),
                                        np.zeros((1, n)), tau)
 

@@ -50,7 +50,8 @@ class SearchOptions:
     branching: float = 2.0              # K: B = K * N^p when nodes_per_depth=0
     nodes_per_depth: int = 0            # B, leaves kept per depth (0: K N^p)
     step_duration: float = 0.15         # dT, s, torque held per action
-    substep: float = 0.005              # s, RK4 step inside dT
+    substep: float = 0.005              # s, longest RK4 step inside dT
+    substep_angle: float = 0.1          # rad a joint may turn per RK4 step
     law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
     action_grid: str = 'least_torque'   # 'least_torque' | 'feasible' | 'fixed'
     action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
@@ -70,6 +71,7 @@ class SearchOptions:
     def paper_literal(cls, **kw) -> 'SearchOptions':
         """The paper's settings as printed: fixed grid, minimum-norm law."""
         base = dict(action_grid='fixed', law='min_norm', substep=0.01,
+                    substep_angle=float('inf'),
                     action_half_width=(20.0, 10.0), torque_margin=0.0,
                     goal_headroom=0.0)
         base.update(kw)
@@ -113,6 +115,8 @@ class SearchOptions:
             x = getattr(self, name)
             if not (np.isfinite(x) and lo < x <= hi):
                 bad(name, f'must be in ({lo}, {hi}] s')
+        if not self.substep_angle > 0:  # inf = no angle bound
+            bad('substep_angle', 'must be > 0 rad (inf: no bound)')
         if self.substep > self.step_duration:
             bad('substep', 'must not exceed step_duration')
         if not (np.isfinite(self.pruning_alpha)
@@ -174,6 +178,7 @@ class SearchResult:
     message: str
     stop_reason: str   # goal | depth_limit | no_children | timeout | cancelled
     t: np.ndarray
+    substeps: np.ndarray          # (k,) RK4 substeps the search used per segment
     q: np.ndarray
     dq: np.ndarray
     tau: np.ndarray
@@ -281,8 +286,8 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     q = np.asarray(q0, dtype=float)[None, :].copy()
     dq = np.asarray(dq0, dtype=float)[None, :].copy()
     winding = np.abs(q)
-    # tree[d] = (parent index, tau (n,), v (p,), q, dq, winding, duration)
-    # of the nodes kept at depth d
+    # tree[d] = (parent index, tau (n,), v (p,), q, dq, winding, duration,
+    # RK4 substeps of the segment) of the nodes kept at depth d
     tree = []
     best = None
     message, reason = '', ''
@@ -317,10 +322,11 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         stats.children_simulated += parent.size
         tau = np.zeros((parent.size, n))
         tau[:, p.actuated] = tau_a[parent, action]
-        q_new, dq_new, ok, steps, h = kernels.simulate_batch(
+        q_new, dq_new, ok, steps, counts = kernels.simulate_batch(
             p, q[parent], dq[parent], tau, duration=opts.step_duration,
-            substep=opts.substep, lower=lower, upper=upper,
-            max_speed=opts.max_joint_speed or np.inf, goal=goal_test)
+            substep=opts.substep, angle_step=opts.substep_angle, lower=lower,
+            upper=upper, max_speed=opts.max_joint_speed or np.inf,
+            goal=goal_test)
         keep = np.nonzero(ok)[0]
         if keep.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
@@ -328,6 +334,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             break
         parent, action, tau = parent[keep], action[keep], tau[keep]
         q_new, dq_new, steps = q_new[keep], dq_new[keep], steps[keep]
+        counts = counts[keep]
         v_new = v[parent, action]
         wind_new = np.maximum(winding[parent], np.abs(q_new))
         y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
@@ -344,7 +351,8 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             pick = reached[order[0]]
             tree.append((parent[[pick]], tau[[pick]], v_new[[pick]],
                          q_new[[pick]], dq_new[[pick]], wind_new[[pick]],
-                         steps[[pick]] * h))
+                         steps[[pick]] * opts.step_duration / counts[[pick]],
+                         steps[[pick]]))
             stats.nodes_per_depth.append(1)
             best = 0
             message = (f'reached goal level {int(levels[pick])} '
@@ -359,6 +367,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             break
         parent, tau, v_new = parent[alive], tau[alive], v_new[alive]
         q_new, dq_new, wind_new = q_new[alive], dq_new[alive], wind_new[alive]
+        counts = counts[alive]
         cost = metric(p, opts, q_new, dq_new, e_goal, r_straight)
         if alive.size > B:
             sel = prune(rng, cost, B, opts.pruning_alpha)
@@ -366,7 +375,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             sel = np.arange(alive.size)
         tree.append((parent[sel], tau[sel], v_new[sel], q_new[sel],
                      dq_new[sel], wind_new[sel],
-                     np.full(sel.size, opts.step_duration)))
+                     np.full(sel.size, opts.step_duration), counts[sel]))
         stats.nodes_per_depth.append(sel.size)
         best = int(np.argmin(cost[sel]))
         q, dq, winding = q_new[sel], dq_new[sel], wind_new[sel]
@@ -382,14 +391,15 @@ def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
           r_straight):
     """Walk parents back from ``leaf`` at the last depth to the root."""
     n, pdim = robot.n, opts.task_dim
-    qs, dqs, taus, vs, durations = [], [], [], [], []
+    qs, dqs, taus, vs, durations, subs = [], [], [], [], [], []
     idx = leaf
-    for parent, tau, v, q, dq, _, duration in reversed(tree):
+    for parent, tau, v, q, dq, _, duration, count in reversed(tree):
         qs.append(q[idx])
         dqs.append(dq[idx])
         taus.append(tau[idx])
         vs.append(v[idx])
         durations.append(duration[idx])
+        subs.append(count[idx])
         idx = parent[idx]
     qs.append(q0)
     dqs.append(dq0)
@@ -405,7 +415,8 @@ def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
     found = level >= opts.goal.level
     t = np.concatenate([[0.0], np.cumsum(durations[::-1])])
     return SearchResult(found=found, level=level, message=message,
-                        stop_reason=reason, t=t, q=Q,
+                        stop_reason=reason, t=t,
+                        substeps=np.array(subs[::-1], dtype=int), q=Q,
                         dq=V, tau=T, v=A, stats=stats, options=opts,
                         winding=winding,
                         goal_error=float(abs(wrap(y[0, 0] - np.pi))))

@@ -46,7 +46,8 @@ def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
     worst, worst_i = 0.0, -1
     for i in range(res.tau.shape[0]):
         span = res.t[i + 1] - res.t[i]
-        steps = max(1, int(round(span / fine_step)))
+        # the reference steps at least 4 times finer than the search did
+        steps = max(1, int(round(span / fine_step)), 4 * res.substeps[i])
         h = span / steps
         q, dq = res.q[i].copy(), res.dq[i].copy()
         for _ in range(steps):
