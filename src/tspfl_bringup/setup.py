@@ -30,7 +30,9 @@ setup(
                 'later the one-command bringup, recorder and review tools.',
     license='Apache-2.0',
     entry_points={
-        # Executables, installed to <prefix>/lib/tspfl_bringup/<name> (setup.cfg). None exist yet.
-        'console_scripts': [],
+        # Executables, installed to <prefix>/lib/tspfl_bringup/<name> (setup.cfg).
+        'console_scripts': [
+            'tspfl_record = tspfl_bringup.recorder:main',
+        ],
     },
 )
