@@ -33,6 +33,7 @@ setup(
         # Executables, installed to <prefix>/lib/tspfl_bringup/<name> (setup.cfg).
         'console_scripts': [
             'tspfl_record = tspfl_bringup.recorder:main',
+            'tspfl_review = tspfl_bringup.review:main',
         ],
     },
 )
