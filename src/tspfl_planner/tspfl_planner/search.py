@@ -51,7 +51,7 @@ class SearchOptions:
     nodes_per_depth: int = 0            # B, leaves kept per depth (0: K N^p)
     step_duration: float = 0.15         # dT, s, torque held per action
     substep: float = 0.005              # s, longest RK4 step inside dT
-    substep_angle: float = 0.1          # rad a joint may turn per RK4 step
+    substep_angle: float = 0.25         # rad a joint may turn per RK4 step
     law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
     action_grid: str = 'least_torque'   # 'least_torque' | 'feasible' | 'fixed'
     action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
