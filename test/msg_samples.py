@@ -134,6 +134,7 @@ def make_controller_state(seed: int = 1) -> ControllerState:
         task_coordinate_units=['rad', 'm'],
         plan_time=_duration(2.25),
         replan_count=2,
+        replan_attempts=3,
         replan_pending=True,
         compute_time=0.000125,
         y_desired=_values(seed, 0, 2),

@@ -15,7 +15,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlanVerification.msg"
   "msg/SwingUpPlan.msg"
   "msg/ControllerState.msg"
+  "msg/SimulatorStatus.msg"
   "srv/PlanSwingUp.srv"
+  "srv/ResetSimulation.srv"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
 )
 

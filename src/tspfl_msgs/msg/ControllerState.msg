@@ -1,5 +1,6 @@
-# State of the controller node, one message per control cycle
-# (/controller_state). Organized as reference / feedback / error / output,
+# State of the controller node (/controller_state), published every
+# state_period of sim time (a parameter; 0 = every control cycle) and on
+# every change of mode. Organized as reference / feedback / error / output,
 # like control_msgs/JointTrajectoryControllerState. Task-space arrays are in
 # the order of task_coordinate_names, entry i in the unit
 # task_coordinate_units[i] (written unit_i); joint arrays in the order of
@@ -18,8 +19,9 @@ string[] task_coordinate_names    # [-] order of the task-space arrays below, e.
 string[] task_coordinate_units    # [-] SI unit of each task coordinate, e.g. ["rad", "m"]
 builtin_interfaces/Duration plan_time   # [s] time along the tracked plan (time_from_start of the reference)
 uint32 replan_count               # [1] plans received from re-planning since the controller started
+uint32 replan_attempts            # [1] re-plan requests sent since the controller started (answered or not)
 bool replan_pending               # [-] a re-plan request is in flight
-float64 compute_time              # [s] wall-clock time the control law took this cycle
+float64 compute_time              # [s] CPU time of this cycle's control step, from taking the joint state to the command sent (thread CPU time: not inflated by other processes)
 
 # reference
 float64[] y_desired               # [unit_i] y_d
