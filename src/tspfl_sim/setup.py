@@ -25,7 +25,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         # Node executables, installed to <prefix>/lib/tspfl_sim/<name> (setup.cfg) so that
-        # 'ros2 run tspfl_sim <name>' finds them. None exist yet.
-        'console_scripts': [],
+        # 'ros2 run tspfl_sim <name>' finds them.
+        'console_scripts': [
+            'sim_node = tspfl_sim.sim_node:main',
+        ],
     },
 )
