@@ -14,6 +14,8 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>tspfl_msgs</exec_depend>
   <exec_depend>tspfl_sim</exec_depend>
   <exec_depend>pinocchio</exec_depend>

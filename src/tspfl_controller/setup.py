@@ -24,7 +24,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         # Node executables, installed to <prefix>/lib/tspfl_controller/<name> (setup.cfg) so that
-        # 'ros2 run tspfl_controller <name>' finds them. None exist yet.
-        'console_scripts': [],
+        # 'ros2 run tspfl_controller <name>' finds them.
+        'console_scripts': [
+            'controller_node = tspfl_controller.controller_node:main',
+        ],
     },
 )

@@ -11,14 +11,26 @@ restores q2_d''. Feedback then acts through the same law. With
 tau = tau_d + [law(v, q2''ref) - law(y_d'', q2_d'')], both at the actual
 state, which keeps the plan's torque where the model's terms disagree.
 Torques are clipped to the limits (saturation reported).
+
+Both laws in that bracket share the state, so they share Jbar, its
+pseudo-inverse Q and the map tau(v) = G v + g; they differ only in v and in
+the null-space reference. With Mbar = M22 - M21 M11^-1 M12 (the actuated
+rows after eliminating q1'', see pfl.py) the bracket is
+
+    G (v - y_d'') + Mbar (I - Q Jbar) (q2''ref - q2_d'')
+
+(the second term only where Theorem 2 has a null space, l > p), so one law
+map per control cycle suffices.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import bisect
+from dataclasses import dataclass, field
 from typing import Sequence, Union
 
 import numpy as np
+import pinocchio as pin
 
 from tspfl_controller.pfl import (apply_torque_limits, pd_task_acceleration,
                                   pfl_map)
@@ -64,6 +76,11 @@ class ReferenceTrajectory:
     dq: np.ndarray
     ddq: np.ndarray
     tau: np.ndarray
+    # (k, 3p + 3n) [y | dy | ddy | q | dq | ddq] and t as a list, built on
+    # the first at(): one interpolation per sample instead of six
+    _stack: np.ndarray = field(default=None, init=False, repr=False,
+                               compare=False)
+    _times: list = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def duration(self) -> float:
@@ -75,20 +92,30 @@ class ReferenceTrajectory:
         sample; after the end the last pose at rest (hold the final target).
         """
         t = self.t
-        if time >= t[-1]:
+        if time >= t[-1] - 1e-9:            # (1 ns: see below)
             zero = np.zeros_like(self.dq[-1])
             return Reference(self.y[-1], np.zeros_like(self.dy[-1]),
                              np.zeros_like(self.ddy[-1]), self.q[-1], zero,
                              zero, self.tau[-1])
-        i = int(np.clip(np.searchsorted(t, time, side='right') - 1, 0,
-                        len(t) - 2))
-        a = min(max((time - t[i]) / (t[i + 1] - t[i]), 0.0), 1.0)
-
-        def lerp(x):
-            return (1.0 - a) * x[i] + a * x[i + 1]
-        return Reference(lerp(self.y), lerp(self.dy), lerp(self.ddy),
-                         lerp(self.q), lerp(self.dq), lerp(self.ddq),
-                         self.tau[i])
+        if self._stack is None:
+            self._stack = np.hstack([self.y, self.dy, self.ddy, self.q,
+                                     self.dq, self.ddq])
+            self._times = [float(x) for x in t]
+        times = self._times
+        # A time within 1 ns of a knot belongs to the segment that starts
+        # there. Plan times travel as whole ns (builtin_interfaces/Duration)
+        # and so do sim stamps: the same instant can differ in its last bit
+        # between the planner's closed-loop check (k * step) and the
+        # controller (stamp * 1e-9), and must not pick another segment's
+        # held torque.
+        i = min(max(bisect.bisect_right(times, time + 1e-9) - 1, 0),
+                len(times) - 2)
+        a = min(max((time - times[i]) / (times[i + 1] - times[i]), 0.0), 1.0)
+        x = (1.0 - a) * self._stack[i] + a * self._stack[i + 1]
+        p, n = self.y.shape[1], self.q.shape[1]
+        return Reference(x[:p], x[p:2 * p], x[2 * p:3 * p],
+                         x[3 * p:3 * p + n], x[3 * p + n:3 * p + 2 * n],
+                         x[3 * p + 2 * n:], self.tau[i])
 
 
 @dataclass(frozen=True)
@@ -104,6 +131,17 @@ class TrackingOutput:
     rank_ok: bool
 
 
+def _null_space_torque(robot: Robot, q, law, dr) -> np.ndarray:
+    """Mbar (I - Q Jbar) dr (l,): the torque that moving the null-space
+    reference of ``law`` by dr (l,) adds, at the law's state q."""
+    A = robot.actuated
+    MA = pin.crba(robot.model, robot.data, q).take(A, 0)   # M21 and M22 rows
+    Mbar = MA.take(A, 1)
+    if law.X is not None:           # X[:, :-1] = M11^-1 M12
+        Mbar = Mbar - MA.take(robot.passive, 1) @ law.X[:, :-1]
+    return Mbar @ (dr - law.Q @ (law.Jbar @ dr))
+
+
 def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
                      gains: TrackingGains = TrackingGains(), *,
                      clip: bool = True) -> TrackingOutput:
@@ -116,12 +154,14 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
     ts = law.task
     v = pd_task_acceleration(task, ts.y, ts.dy, ref.y, ref.dy, ref.ddy,
                              kp=gains.kp, kd=gains.kd)
-    tau_a = law.torque(v)
     if gains.feedforward:
-        on_plan = pfl_map(robot, q, dq, task, null_space='reference',
-                          ddq2_ref=ref.ddq[A], damping=gains.damping,
-                          rank_threshold=gains.rank_threshold)
-        tau_a = ref.tau[A] + tau_a - on_plan.torque(ref.ddy)
+        # tau_d + law(v, ddq2_ref) - law(y_d'', q2_d''): see the docstring
+        tau_a = ref.tau[A] + law.G @ (v - ref.ddy)
+        if A.size > v.size:
+            tau_a = tau_a + _null_space_torque(robot, q, law,
+                                               ddq2_ref - ref.ddq[A])
+    else:
+        tau_a = law.torque(v)
     limits = robot.torque_limits[A]
     clipped, sat = apply_torque_limits(tau_a, limits, clip=clip)
     saturated = np.zeros(robot.n, dtype=bool)
