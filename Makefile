@@ -13,7 +13,7 @@ test: setup
 	@tools/test.sh
 
 demo: setup
-	@tools/demo.sh
+	@tools/demo.sh $(ARGS)
 
 # Removes the environment and everything built into it (not your bags/).
 clean:

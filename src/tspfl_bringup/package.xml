@@ -5,8 +5,9 @@
   <version>0.1.0</version>
   <description>
     Parameter files for every tspfl robot (installed to
-    share/tspfl_bringup/config); later the one-command bringup, recorder and
-    review tools that start and use all tspfl nodes.
+    share/tspfl_bringup/config), the one-command bringup that starts the
+    simulator, planner and controller as processes, and the recorder and
+    review tools.
   </description>
   <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -16,6 +17,10 @@
   <exec_depend>tspfl_sim</exec_depend>
   <exec_depend>tspfl_controller</exec_depend>
   <exec_depend>tspfl_planner</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -26,12 +26,13 @@ setup(
     zip_safe=False,
     maintainer='tspfl maintainers',
     maintainer_email='tspfl-maintainers@example.org',
-    description='Parameter files for every tspfl robot (installed to share/tspfl_bringup/config); '
-                'later the one-command bringup, recorder and review tools.',
+    description='Parameter files for every tspfl robot (installed to share/tspfl_bringup/config) '
+                'and the one-command bringup (simulator, planner and controller as processes).',
     license='Apache-2.0',
     entry_points={
         # Executables, installed to <prefix>/lib/tspfl_bringup/<name> (setup.cfg).
         'console_scripts': [
+            'tspfl_bringup = tspfl_bringup.bringup:main',
             'tspfl_record = tspfl_bringup.recorder:main',
             'tspfl_review = tspfl_bringup.review:main',
         ],

@@ -1,0 +1,202 @@
+"""tspfl_bringup: the closed-loop swing-up in one command.
+
+    tspfl_bringup [--robot paaaa] [--seed 1] [--mode lockstep|realtime]
+                  [--duration S] [--max-planning-time S] [--param NAME:=VALUE]
+
+Starts the simulator, the planner and the controller as separate processes,
+each with ``--ros-args --params-file config/<robot>.yaml`` (what
+``ros2 run <pkg> <node> --ros-args --params-file ...`` does on a full ROS 2
+install), requests a swing-up plan over /plan_swing_up from the simulator's
+current state, lets the controller execute it, stops every process (also on
+Ctrl-C: SIGINT to each process group, then SIGKILL) and prints a summary
+computed from what the simulator published on /joint_states.
+
+Exit code: 0 when the run reached goal level 1, 1 when it did not (or no
+plan was found), 2 on a usage or start-up error, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from tspfl_bringup.processes import Child, find_executable, stop_all
+from tspfl_bringup import recording      # issue 6: the bag of every run
+from tspfl_bringup.summary import format_summary
+
+NODES = (('sim', 'tspfl_sim', 'sim_node'),
+         ('planner', 'tspfl_planner', 'planner_node'),
+         ('controller', 'tspfl_controller', 'controller_node'))
+
+
+class StartupError(RuntimeError):
+    pass
+
+
+def resolve_config(robot: str) -> Path:
+    """A path to a YAML file, or a robot name looked up in the installed
+    share/tspfl_bringup/config (then the source tree's config/)."""
+    path = Path(robot)
+    if path.suffix in ('.yaml', '.yml') or os.sep in robot:
+        if not path.is_file():
+            raise StartupError(f'--robot: no such file {robot}')
+        return path.resolve()
+    dirs = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        dirs.append(Path(get_package_share_directory('tspfl_bringup'))
+                    / 'config')
+    except Exception:  # not installed: fall back to the source tree
+        pass
+    dirs.append(Path(__file__).resolve().parents[3] / 'config')
+    for d in dirs:
+        candidate = d / f'{robot.lower()}.yaml'
+        if candidate.is_file():
+            return candidate.resolve()
+    known = sorted({p.stem for d in dirs if d.is_dir()
+                    for p in d.glob('*.yaml')})
+    raise StartupError(f'--robot: no config for {robot!r}; known: {known}')
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(
+        prog='tspfl_bringup', description=__doc__.split('\n\n')[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument('--robot', default='paaaa',
+                    help='robot config: a name in config/ (pa, paaaa, papaa, '
+                         'papap, aaaaa) or a path to a YAML file')
+    ap.add_argument('--seed', type=int, default=1,
+                    help='seed of the plan request (0: the planner parameter)')
+    ap.add_argument('--mode', choices=('lockstep', 'realtime'),
+                    default='lockstep', help='simulator timing')
+    ap.add_argument('--duration', type=float, default=0.0,
+                    help='s of sim time to run from the start of tracking '
+                         '(0: the plan duration plus --hold, extended by '
+                         're-plans)')
+    ap.add_argument('--hold', type=float, default=1.0,
+                    help='s of sim time after the (last) plan ends')
+    ap.add_argument('--max-sim-time', type=float, default=60.0,
+                    help='s of sim time at most, re-plans included')
+    ap.add_argument('--max-planning-time', type=float, default=0.0,
+                    help='s of wall time for the plan (0: planner parameter)')
+    ap.add_argument('--goal-level', type=int, default=0,
+                    help='goal level to plan for (0: planner parameter)')
+    ap.add_argument('--param', action='append', default=[],
+                    metavar='NAME:=VALUE',
+                    help='extra ROS parameter for all three nodes, e.g. '
+                         "'robot.torque_limit:=[5.0]' (repeatable); a "
+                         "parameter set in a node's own section of the YAML "
+                         "needs the node name: 'controller:replan.enabled:="
+                         "false'")
+    ap.add_argument('--log-dir', default='',
+                    help='where the nodes write their output (default: a new '
+                         'temporary directory)')
+    ap.add_argument('--verbose', action='store_true',
+                    help="show the nodes' output here instead of in log files")
+    ap.add_argument('--record', default='',
+                    help='save what the simulator published (.npz)')
+    ap.add_argument('--summary-json', default='',
+                    help='also write the summary as JSON here')
+    ap.add_argument('--timeout', type=float, default=900.0,
+                    help='s of wall time for the whole run')
+    ap.add_argument('--startup-timeout', type=float, default=180.0,
+                    help='s of wall time for the nodes to come up')
+    recording.add_recording_arguments(ap)    # --bag DIR, --no-bag (issue 6)
+    return ap.parse_args(argv)
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _raise_interrupt(signum, frame):
+    raise _Interrupted(signal.Signals(signum).name)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        config = resolve_config(args.robot)
+    except StartupError as exc:
+        print(f'tspfl_bringup: {exc}', file=sys.stderr)
+        return 2
+    for p in args.param:
+        if ':=' not in p:
+            print(f'tspfl_bringup: --param {p!r}: use NAME:=VALUE',
+                  file=sys.stderr)
+            return 2
+    cfg = yaml.safe_load(config.read_text())
+    log_dir = Path(args.log_dir) if args.log_dir else Path(
+        tempfile.mkdtemp(prefix='tspfl_bringup_'))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    extra = {
+        'sim': [f'sim:mode:={args.mode}'],
+        'planner': [],
+        'controller': [f'controller:replan.hold_simulation:='
+                       f'{"true" if args.mode == "lockstep" else "false"}'],
+    }
+    # Ctrl-C and SIGTERM end the waits below; the children are stopped in
+    # the finally clause. rclpy must not install its own handlers.
+    signal.signal(signal.SIGINT, _raise_interrupt)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    children = []
+    rec = None     # issue 6: the recorder, started first and stopped last
+    run = None
+    code = 1
+    summary = None
+    try:
+        rec = recording.begin(args, config.stem, log_dir)    # issue 6
+        for name, package, exe in NODES:
+            argv_ = [find_executable(package, exe), '--ros-args',
+                     '--params-file', str(config)]
+            for p in extra[name] + args.param:
+                argv_ += ['-p', p]
+            log = None if args.verbose else log_dir / f'{name}.log'
+            children.append(Child(name, argv_, log))
+        print(f'tspfl_bringup: {config.stem} ({args.mode}): started '
+              + ', '.join(f'{c.name} (pid {c.pid})' for c in children)
+              + ('' if args.verbose else f'; node logs in {log_dir}'),
+              flush=True)
+        from tspfl_bringup.run import ClosedLoopRun
+        run = ClosedLoopRun(config, args, children, cfg)
+        summary = run.execute()
+        code = 0 if summary.level_reached >= 1 else 1
+    except _Interrupted as exc:
+        print(f'\ntspfl_bringup: {exc}: stopping the nodes', flush=True)
+        code = 130
+    except (StartupError, FileNotFoundError) as exc:
+        print(f'tspfl_bringup: {exc}', file=sys.stderr, flush=True)
+        for c in children:
+            if c.log_path is not None:
+                print(f'--- {c.name} (exit {c.popen.poll()}):\n{c.tail()}',
+                      file=sys.stderr)
+        code = 2
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)   # finish the cleanup
+        killed = stop_all(list(reversed(children)))
+        if killed:
+            print(f'tspfl_bringup: had to SIGKILL {killed}', flush=True)
+        recording.end(rec)     # issue 6: after the nodes: their last messages
+        if run is not None:
+            if summary is None:
+                summary = run.summary()      # what was recorded so far
+            run.close()
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if summary is not None:
+        print(format_summary(summary), flush=True)
+        if args.summary_json:
+            Path(args.summary_json).write_text(
+                json.dumps(summary.to_dict(), indent=1))
+    print('tspfl_bringup: all nodes stopped', flush=True)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,244 @@
+"""The bringup's ROS side: wait for the nodes, request the plan, record what
+the simulator publishes while the controller executes it."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from tspfl_msgs.msg import ControllerState, SwingUpPlan
+from tspfl_msgs.srv import PlanSwingUp
+
+from tspfl_bringup.summary import (RunSummary, rms_tracking_error,
+                                   summarize_motion)
+from tspfl_controller.plan_msgs import seconds
+from tspfl_planner.goals import GoalSpec
+from tspfl_sim.model import Robot
+from tspfl_sim.robot_params import declare_robot
+
+
+def _t(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+class ClosedLoopRun:
+
+    def __init__(self, config, args, children, cfg):
+        self.args, self.children = args, children
+        self.context = rclpy.Context()
+        rclpy.init(args=['--ros-args', '--params-file', str(config)]
+                   + sum((['-p', p] for p in args.param), []),
+                   context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node('bringup', context=self.context,
+                         parameter_overrides=[Parameter('use_sim_time',
+                                                        value=False)])
+        self.robot = Robot(declare_robot(self.node))
+        goal = {k.split('.', 1)[1]: v for k, v in
+                _section(cfg, 'planner').items() if k.startswith('goal.')}
+        self.goal = GoalSpec(**{k: v for k, v in goal.items()
+                                if k in GoalSpec.__dataclass_fields__})
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.js = {}           # stamp (s) -> (q, dq, effort): last one wins
+        self.names = None
+        self.ref = {}          # stamp (s) -> y_desired, while tracking
+        self.latest_state = None
+        self.controller_seen = False
+        self.t_start = None
+        self.replans = 0
+        self.replan_times = []  # sim time (s) when each re-plan was adopted
+        self.attempts = 0
+        self.plan_durations = []
+        self.end = None
+        self.resp = None
+        self.call_time = 0.0
+        self.wall_start = None
+        self.node.create_subscription(JointState, 'joint_states',
+                                      self.on_joint_states, reliable)
+        self.node.create_subscription(ControllerState, 'controller_state',
+                                      self.on_controller_state, reliable)
+        self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
+                                      latched)
+        self.client = self.node.create_client(PlanSwingUp, 'plan_swing_up')
+        self.pattern = self.robot.pattern
+
+    # -- recording --------------------------------------------------------------
+    def on_joint_states(self, msg):
+        if self.names is None:
+            self.names = list(msg.name)
+        self.latest_state = msg
+        self.js[_t(msg.header.stamp)] = (msg.position.tolist(),
+                                         msg.velocity.tolist(),
+                                         msg.effort.tolist())
+
+    def on_controller_state(self, msg):
+        self.controller_seen = True
+        t = _t(msg.header.stamp)
+        if msg.mode == ControllerState.MODE_TRACKING and self.t_start is None \
+                and self.resp is not None:
+            self.t_start = t - seconds(msg.plan_time)
+            self.wall_start = time.monotonic()
+        if self.t_start is None:
+            return
+        if msg.replan_count > self.replans:
+            self.replans = msg.replan_count
+            self.replan_times.append(t)
+            if self.args.duration <= 0 and self.plan_durations:
+                self.end = max(self.end, t + self.plan_durations[-1]
+                               + self.args.hold)
+        if msg.mode in (ControllerState.MODE_TRACKING,
+                        ControllerState.MODE_HOLDING) and msg.y_desired:
+            self.ref[t] = list(msg.y_desired)
+        self.attempts = max(self.attempts, msg.replan_attempts)
+
+    def on_plan(self, msg):
+        if msg.joint_trajectory.points:
+            self.plan_durations.append(
+                seconds(msg.joint_trajectory.points[-1].time_from_start))
+
+    # -- waiting ----------------------------------------------------------------
+    def check_children(self):
+        for c in self.children:
+            if not c.running():
+                from tspfl_bringup.bringup import StartupError
+                raise StartupError(f'{c.name} exited (code {c.popen.poll()})')
+
+    def spin_until(self, done, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                from tspfl_bringup.bringup import StartupError
+                raise StartupError(f'timed out after {timeout:.0f} s waiting '
+                                   f'for {what}')
+            self.check_children()
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def execute(self) -> RunSummary:
+        a = self.args
+        self.spin_until(lambda: self.latest_state is not None,
+                        a.startup_timeout, 'the simulator (/joint_states)')
+        self.spin_until(lambda: self.controller_seen, a.startup_timeout,
+                        'the controller (/controller_state)')
+        self.spin_until(self.client.service_is_ready, a.startup_timeout,
+                        'the planner (/plan_swing_up)')
+        req = PlanSwingUp.Request()
+        state = self.latest_state
+        idx = [list(state.name).index(n) for n in self.robot.joint_names]
+        req.start_position = [state.position[i] for i in idx]
+        req.start_velocity = [state.velocity[i] for i in idx]
+        req.seed = int(a.seed)
+        req.max_planning_time = float(a.max_planning_time)
+        req.goal_level = int(a.goal_level)
+        print(f'tspfl_bringup: requesting a plan (seed {a.seed}) from q = '
+              f'{np.round(req.start_position, 3).tolist()} ...', flush=True)
+        t0 = time.monotonic()
+        future = self.client.call_async(req)
+        self.spin_until(future.done, a.timeout, 'the plan')
+        self.call_time = time.monotonic() - t0
+        self.resp = future.result()
+        resp = self.resp
+        print(f'tspfl_bringup: planner answered after {self.call_time:.1f} s:'
+              f' {resp.message}', flush=True)
+        if not resp.success:
+            return self.summary()
+        self.spin_until(lambda: self.t_start is not None, 60.0,
+                        'the controller to start tracking')
+        plan_duration = seconds(
+            resp.plan.joint_trajectory.points[-1].time_from_start)
+        self.end = self.t_start + (a.duration if a.duration > 0
+                                   else plan_duration + a.hold)
+        print(f'tspfl_bringup: tracking from t = {self.t_start:.3f} s; '
+              f'running to t = {self.end:.3f} s of sim time', flush=True)
+        limit = self.t_start + a.max_sim_time
+
+        def finished():
+            t = _t(self.latest_state.header.stamp)
+            return t >= min(self.end, limit)
+        self.spin_until(finished, a.timeout, 'the end of the run')
+        self.wall_time = time.monotonic() - self.wall_start
+        return self.summary()
+
+    # -- result -------------------------------------------------------------------
+    def arrays(self):
+        ts = sorted(self.js)
+        if not ts:
+            n = self.robot.n
+            return np.zeros(0), *(np.zeros((0, n)) for _ in range(3))
+        idx = [self.names.index(n) for n in self.robot.joint_names]
+        q = np.array([self.js[t][0] for t in ts])[:, idx]
+        dq = np.array([self.js[t][1] for t in ts])[:, idx]
+        eff = np.array([self.js[t][2] for t in ts])[:, idx]
+        return np.array(ts), q, dq, eff
+
+    def summary(self) -> RunSummary:
+        resp = self.resp
+        s = RunSummary(pattern=self.pattern,
+                       planned=bool(resp is not None and resp.success))
+        if resp is not None:
+            st = resp.plan.statistics
+            s.plan_message = resp.message
+            s.planning_time = float(st.planning_time)
+            s.plan_call_time = self.call_time
+            s.plan_goal_level = int(resp.goal_level_reached)
+            s.goal_level_requested = int(resp.plan.goal_level_requested)
+            if resp.plan.joint_trajectory.points:
+                s.plan_duration = seconds(
+                    resp.plan.joint_trajectory.points[-1].time_from_start)
+        else:
+            s.plan_message = 'no answer from the planner'
+        t, q, dq, eff = self.arrays()
+        if self.args.record:
+            np.savez(self.args.record, t=t, q=q, dq=dq, effort=eff,
+                     joint_names=np.array(self.robot.joint_names),
+                     t_start=np.nan if self.t_start is None else self.t_start)
+        if not s.planned or self.t_start is None:
+            s.torque_limits = self.robot.torque_limits.tolist()
+            return s
+        summarize_motion(self.robot, self.goal, t, q, dq, eff,
+                         t_start=self.t_start, summary=s)
+        s.replans = self.replans
+        if s.time_reached is not None:
+            s.replans_before_reached = sum(
+                1 for x in self.replan_times
+                if x <= self.t_start + s.time_reached + 1e-9)
+        s.replan_attempts = self.attempts
+        ref_t = sorted(self.ref)
+        task = resp.plan.task_space_trajectory.task_space
+        s.task_coordinates = list(resp.plan.task_space_trajectory.coordinate_names)
+        if ref_t:
+            s.rms_task_error = rms_tracking_error(
+                self.robot, task, t, q, dq, ref_t,
+                [self.ref[x] for x in ref_t]).tolist()
+        wall = getattr(self, 'wall_time', None)
+        if wall is None and self.wall_start is not None:
+            wall = time.monotonic() - self.wall_start
+        s.wall_time = float(wall or 0.0)
+        s.real_time_factor = s.duration / s.wall_time if s.wall_time else 0.0
+        return s
+
+    def close(self):
+        try:
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+
+
+def _section(cfg, name):
+    for key in (name, '/' + name):
+        if key in (cfg or {}):
+            return cfg[key].get('ros__parameters', {}) or {}
+    return {}

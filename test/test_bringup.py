@@ -1,0 +1,120 @@
+"""The one-command bringup: simulator, planner and controller as separate
+processes over real DDS, a plan requested over /plan_swing_up, executed in
+closed loop; and Ctrl-C leaves no process behind."""
+
+import json
+import os
+import re
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from conftest import VENV
+
+pytestmark = pytest.mark.ros
+
+BRINGUP = VENV / 'lib' / 'tspfl_bringup' / 'tspfl_bringup'
+
+
+@pytest.fixture
+def probe():
+    from ros_probe import Probe
+    p = Probe()
+    yield p
+    p.close()
+
+
+def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path):
+    """The Acrobot config (config/pa.yaml: PA, 2 N m, theta_com task).
+
+    Why not PAAAA, the paper's robot: at the time of writing the planner
+    takes tens of seconds per search for it and most seeds fail its
+    closed-loop check (README, bench/plan_bench.py), so no PAAAA
+    configuration reliably reached level 1 within a few minutes on 2 cores;
+    PA plans and verifies in about 10 s. The motion is judged from what the
+    simulator published, recorded here independently of the bringup.
+    """
+    from sensor_msgs.msg import JointState
+    from tspfl_planner.goals import GoalSpec, goal_levels, wrap
+    from tspfl_bringup.summary import com_polar
+    from tspfl_sim.model import Robot
+    js = probe.record('/joint_states', JointState, depth=5000)
+    summary_path = tmp_path / 'summary.json'
+    run = launch.command([BRINGUP, '--robot', 'pa', '--seed', '1',
+                          '--summary-json', summary_path,
+                          '--log-dir', tmp_path / 'nodes', '--timeout', '600'],
+                         name='bringup')
+    deadline = time.monotonic() + 700
+    while run.is_running() and time.monotonic() < deadline:
+        probe.spin(0.1)
+    assert not run.is_running(), run.describe()
+    probe.spin(0.5)
+    out = run.output()
+    assert run.popen.returncode == 0, run.describe() + _node_logs(tmp_path)
+    s = json.loads(summary_path.read_text())
+    # what the bringup reports
+    assert s['planned'] and s['level_reached'] >= 1 and s['time_reached'] is not None
+    assert re.search(r'^goal level:\s+[123] \(', out, re.M), out
+    assert re.search(r'^re-plans:\s+\d+ received', out, re.M), out
+    assert s['torque_within_limits'] and s['passive_torque_zero']
+    assert 'all nodes stopped' in out
+
+    # what the simulator actually published, judged here
+    robot = Robot.from_pattern('PA')
+    names = list(js[0].name)
+    order = [names.index(n) for n in robot.joint_names]
+    t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in js])
+    q = np.array([list(m.position) for m in js])[:, order]
+    dq = np.array([list(m.velocity) for m in js])[:, order]
+    effort = np.array([list(m.effort) for m in js])[:, order]
+    assert len(js) > 0.8 * s['samples'], (len(js), s['samples'])
+    assert np.all(np.abs(effort) <= robot.torque_limits)       # every torque
+    assert np.all(effort[:, robot.passive] == 0.0)              # exactly zero
+    assert np.abs(effort[:, robot.actuated]).max() > 0.5        # it did act
+    theta, r = com_polar(robot, q, dq)
+    winding = np.maximum.accumulate(np.abs(q), axis=0)
+    levels = goal_levels(GoalSpec(), theta, r, robot.straight_com_radius(), q, dq,
+                         winding)
+    assert levels.max() >= 1, (np.abs(wrap(theta - np.pi)).min(), r.max())
+    first = t[np.argmax(levels >= 1)]
+    assert first == pytest.approx(s['time_reached'], abs=0.05)
+
+
+def _node_logs(tmp_path):
+    out = []
+    for f in sorted((tmp_path / 'nodes').glob('*.log')):
+        out.append(f'--- {f.name}:\n' + '\n'.join(f.read_text().splitlines()[-30:]))
+    return '\n'.join(out)
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_ctrl_c_on_the_bringup_leaves_no_process_behind(launch, tmp_path):
+    """SIGINT to the bringup's process group (what Ctrl-C in a terminal
+    sends), while the planner is busy planning: every node process and its
+    process group is gone afterwards."""
+    run = launch.command([BRINGUP, '--robot', 'paaaa', '--seed', '2',
+                          '--log-dir', tmp_path / 'nodes'], name='bringup')
+    m = run.wait_for_output(r'started sim \(pid (\d+)\), planner \(pid (\d+)\), '
+                            r'controller \(pid (\d+)\)', timeout=60)
+    pids = [int(x) for x in m.groups()]
+    assert all(_alive(p) for p in pids)
+    run.wait_for_output(r'requesting a plan', timeout=240)
+    time.sleep(1.0)                     # the planner is searching now
+    run.send_signal(signal.SIGINT)      # to the bringup's process group
+    assert run.wait(timeout=60) == 130, run.describe()
+    out = run.output()
+    assert 'stopping the nodes' in out and 'all nodes stopped' in out
+    for pid in pids:
+        assert not _alive(pid), f'pid {pid} survived:\n{out}'
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)           # nor anything in its process group
+    assert not run.group_alive()

@@ -1,0 +1,73 @@
+"""config/<robot>.yaml: every robot has one, each node starts with it, and
+every parameter it sets is one the node declares (a misspelt name would be
+ignored silently by ROS)."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import REPO
+
+CONFIGS = sorted((REPO / 'config').glob('*.yaml'))
+NODES = {
+    'sim': ('tspfl_sim.sim_node', 'SimNode'),
+    'controller': ('tspfl_controller.controller_node', 'ControllerNode'),
+    'planner': ('tspfl_planner.planner_node', 'PlannerNode'),
+}
+
+
+def test_one_config_per_robot():
+    assert {p.stem for p in CONFIGS} >= {'pa', 'paaaa', 'papaa', 'papap', 'aaaaa'}
+    for path in CONFIGS:
+        cfg = yaml.safe_load(path.read_text())
+        assert set(cfg) == {'/**', 'planner', 'sim', 'controller'}, path.name
+        shared = cfg['/**']['ros__parameters']
+        assert shared['robot.pattern'] == path.stem.upper()
+        assert shared['use_sim_time'] is True
+        assert cfg['sim']['ros__parameters']['use_sim_time'] is False
+        n = len(path.stem)
+        sim = cfg['sim']['ros__parameters']
+        assert len(sim['initial_position']) == n == len(sim['initial_velocity'])
+        # the planner checks plans with the controller's law and rate
+        ctl, pln = cfg['controller']['ros__parameters'], cfg['planner']['ros__parameters']
+        assert pln['verify.control_period'] == ctl['control_period']
+        for g in ('kp', 'kd'):
+            assert [pln[f'verify.gains.{g}']] == ctl[f'gains.{g}']
+        for g in ('kp_joint', 'kd_joint'):
+            assert pln[f'verify.gains.{g}'] == ctl[f'gains.{g}']
+
+
+def _floats_are_floats(section, where):
+    """ROS refuses an int for a double parameter: floats must be written 1.0."""
+    return [f'{where}: {k}' for k, v in section.items()
+            if isinstance(v, list) and any(isinstance(x, int) and not isinstance(x, bool)
+                                           for x in v)]
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=lambda p: p.stem)
+@pytest.mark.parametrize('node_name', sorted(NODES))
+def test_node_declares_every_parameter_it_is_given(path, node_name):
+    import importlib
+    import rclpy
+    module, cls = NODES[node_name]
+    cfg = yaml.safe_load(Path(path).read_text())
+    given = dict(cfg['/**']['ros__parameters'])
+    given.update(cfg[node_name]['ros__parameters'])
+    assert not _floats_are_floats(given, path.name)
+    rclpy.init(args=['--ros-args', '--params-file', str(path)])
+    node = None
+    try:
+        node = getattr(importlib.import_module(module), cls)()
+        declared = set(node._parameters)
+        assert set(given) - declared == set(), \
+            f'{path.name} gives {node_name} undeclared parameters'
+        for name, value in given.items():
+            got = node.get_parameter(name).value
+            if isinstance(value, list):
+                got = list(got)
+            assert got == value, (name, got, value)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
