@@ -1,0 +1,347 @@
+#!/usr/bin/env python3
+"""Closed-loop benchmark: simulator + controller in lockstep over DDS, against
+a bare rclpy ping-pong measured in the same run.
+
+    source setup_env.sh
+    python bench/closed_loop_bench.py [--robot paaaa] [--duration 8]
+
+1. ping-pong: two processes bounce a sensor_msgs/JointState of the robot's
+   size (5 joints for PAAAA, like /joint_states) as fast as they can; the
+   round trips per second are the rate DDS and rclpy allow a closed loop of
+   two Python processes doing no work.
+2. closed loop: sim_node (lockstep, the config's physics step and publish
+   period) and controller_node (tracking a short plan from the planner's own
+   search, then holding its last target; re-planning off, no planner
+   process) run for --duration s of wall time. Measured: control cycles per
+   wall second, sim-time seconds per wall second, the simulator's per-cycle
+   compute time (from /sim/status: command in -> state out, and its whole
+   cycle) and the controller's (ControllerState.compute_time: state in ->
+   command out).
+3. ping-pong again (the machine is shared: two figures show the noise).
+
+Prints a table and the two targets of issue 5: faster than real time, and
+the closed loop at >= 70% of the ping-pong rate. Every process is stopped
+at the end (SIGINT to its process group, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# -- roles run as child processes ----------------------------------------------
+
+def role_pong(args):
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = Node('bench_pong')
+    pub = node.create_publisher(JointState, '/bench/pong', 10)
+    node.create_subscription(JointState, '/bench/ping', pub.publish, 10)
+    print('READY', flush=True)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def role_ping(args):
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = Node('bench_ping')
+    pub = node.create_publisher(JointState, '/bench/ping', 10)
+    msg = JointState()
+    n = args.joints
+    msg.name = [f'joint{i + 1}' for i in range(n)]
+    msg.position = [0.1] * n
+    msg.velocity = [0.2] * n
+    msg.effort = [0.3] * n
+    count = [0]
+
+    def on_pong(m):
+        count[0] += 1
+        msg.header.stamp.nanosec = count[0] % 1_000_000_000
+        pub.publish(msg)
+    node.create_subscription(JointState, '/bench/pong', on_pong, 10)
+    deadline = time.monotonic() + 30.0
+    while pub.get_subscription_count() < 1 or \
+            node.count_publishers('/bench/pong') < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            print('PINGPONG FAILED no pong', flush=True)
+            return
+    time.sleep(0.5)                         # discovery settles
+    pub.publish(msg)
+    t_end = time.monotonic() + args.warmup
+    while time.monotonic() < t_end:          # warm up
+        rclpy.spin_once(node, timeout_sec=0.1)
+    c0, t0 = count[0], time.monotonic()
+    t_end = t0 + args.duration
+    while time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    c1, t1 = count[0], time.monotonic()
+    print(f'PINGPONG {c1 - c0} {t1 - t0:.4f}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def role_plan(args):
+    """Publish a short plan (the planner's search cut at --depth) on /plan."""
+    import numpy as np
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Header
+    from tspfl_msgs.msg import SwingUpPlan
+    from tspfl_planner.conversions import plan_to_msg
+    from tspfl_planner.planner_node import NODE_DEFAULTS
+    from tspfl_planner.planning import VerifyOptions, plan_swing_up
+    from tspfl_sim.model import Robot
+    robot = Robot.from_pattern(args.pattern)
+    opts = NODE_DEFAULTS.with_overrides(depth_limit=args.depth)
+    out = plan_swing_up(robot, np.zeros(robot.n), np.zeros(robot.n), opts,
+                        seed=1, verify=VerifyOptions(closed_loop=False))
+    msg = plan_to_msg(robot, out, seed=1, header=Header(frame_id='pivot'),
+                      verify_step=1e-3, segment_tolerance=5e-3)
+    rclpy.init()
+    node = Node('bench_plan')
+    pub = node.create_publisher(SwingUpPlan, 'plan', QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        reliability=ReliabilityPolicy.RELIABLE))
+    pub.publish(msg)
+    print(f'PLAN {out.plan.duration:.3f}', flush=True)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# -- orchestration --------------------------------------------------------------
+
+class Proc:
+    def __init__(self, argv, log):
+        self.log_path = log
+        self._log = open(log, 'wb')
+        self.popen = subprocess.Popen(argv, stdout=self._log,
+                                      stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL,
+                                      start_new_session=True)
+
+    def output(self):
+        self._log.flush()
+        return Path(self.log_path).read_text(errors='replace')
+
+    def wait_for(self, word, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in self.output().splitlines():
+                if line.startswith(word):
+                    return line
+            if self.popen.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise RuntimeError(f'no {word!r} from {self.popen.args[:3]}:\n'
+                           + self.output()[-2000:])
+
+    def stop(self):
+        if self.popen.poll() is None:
+            try:
+                os.killpg(self.popen.pid, signal.SIGINT)
+                self.popen.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.popen.pid, signal.SIGKILL)
+                self.popen.wait(timeout=5)
+            except ProcessLookupError:
+                pass
+        self._log.close()
+
+
+def pingpong(args, logdir, tag):
+    me = [sys.executable, str(Path(__file__).resolve())]
+    procs = []
+    try:
+        pong = Proc(me + ['--role', 'pong'], logdir / f'pong_{tag}.log')
+        procs.append(pong)
+        pong.wait_for('READY', 30)
+        ping = Proc(me + ['--role', 'ping', '--joints', str(args.joints),
+                          '--duration', str(args.pingpong_duration),
+                          '--warmup', '1.0'], logdir / f'ping_{tag}.log')
+        procs.append(ping)
+        line = ping.wait_for('PINGPONG', args.pingpong_duration + 60)
+        _, count, secs = line.split()
+        return int(count) / float(secs)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+
+
+def closed_loop(args, logdir, config):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from tspfl_msgs.msg import ControllerState, SimulatorStatus
+    me = [sys.executable, str(Path(__file__).resolve())]
+    procs = []
+    statuses, compute = [], []
+    try:
+        plan = Proc(me + ['--role', 'plan', '--pattern', args.pattern,
+                          '--depth', str(args.depth)], logdir / 'plan.log')
+        procs.append(plan)
+        plan_duration = float(plan.wait_for('PLAN', 300).split()[1])
+        ros = ['--ros-args', '--params-file', str(config)]
+        procs.append(Proc(['sim_node'] + ros + ['-p', 'sim:mode:=lockstep',
+                                                '-p', 'sim:status_period:=0.5'],
+                          logdir / 'sim.log'))
+        procs.append(Proc(['controller_node'] + ros
+                          + ['-p', 'controller:replan.enabled:=false'],
+                          logdir / 'controller.log'))
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        node = Node('bench_observer', context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        counter = [0]
+
+        def on_state(raw):
+            counter[0] += 1
+            if counter[0] % 10 == 0:
+                m = deserialize_message(raw, ControllerState)
+                if m.mode in (1, 2):
+                    compute.append(m.compute_time)
+        node.create_subscription(SimulatorStatus, '/sim/status',
+                                 lambda m: statuses.append(
+                                     (time.monotonic(), m)), 10)
+        node.create_subscription(ControllerState, '/controller_state',
+                                 on_state, 10, raw=True)
+        deadline = time.monotonic() + 120
+        # wait until the loop runs (sim time advancing)
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if len(statuses) >= 2 and statuses[-1][1].steps > 1000:
+                break
+        else:
+            raise RuntimeError('the closed loop did not start:\n'
+                               + procs[1].output()[-1500:]
+                               + procs[2].output()[-1500:])
+        statuses.clear()
+        compute.clear()
+        t_end = time.monotonic() + args.duration
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+    if len(statuses) < 3:
+        raise RuntimeError('too few /sim/status messages')
+    (w0, s0), (w1, s1) = statuses[0], statuses[-1]
+    sim_s = ((s1.header.stamp.sec - s0.header.stamp.sec)
+             + 1e-9 * (s1.header.stamp.nanosec - s0.header.stamp.nanosec))
+    wall = w1 - w0
+    cycles = (s1.steps - s0.steps) / round(s1.publish_period / s1.physics_step)
+    rest = [m for _, m in statuses[1:]]
+    step_ct = sum(m.step_compute_time for m in rest) / len(rest)
+    cycle_ct = sum(m.cycle_compute_time for m in rest) / len(rest)
+    ctl = sorted(compute)
+    return dict(sim_per_wall=sim_s / wall, cycles_per_s=cycles / wall,
+                sim_step=step_ct, sim_cycle=cycle_ct,
+                ctl_mean=sum(ctl) / len(ctl) if ctl else float('nan'),
+                ctl_p95=ctl[int(0.95 * (len(ctl) - 1))] if ctl else float('nan'),
+                ctl_samples=len(ctl), control_period=s1.publish_period,
+                physics_step=s1.physics_step, plan_duration=plan_duration)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--role', choices=('pong', 'ping', 'plan'))
+    ap.add_argument('--robot', default='paaaa', help='config/<robot>.yaml')
+    ap.add_argument('--duration', type=float, default=8.0,
+                    help='s of wall time the closed loop is measured')
+    ap.add_argument('--pingpong-duration', type=float, default=5.0)
+    ap.add_argument('--warmup', type=float, default=1.0)
+    ap.add_argument('--joints', type=int, default=5)
+    ap.add_argument('--pattern', default='PAAAA')
+    ap.add_argument('--depth', type=int, default=10,
+                    help='depth of the short plan tracked (x 0.15 s)')
+    args = ap.parse_args()
+    if args.role == 'pong':
+        return role_pong(args)
+    if args.role == 'ping':
+        return role_ping(args)
+    if args.role == 'plan':
+        return role_plan(args)
+    config = REPO / 'config' / f'{args.robot}.yaml'
+    import yaml
+    pattern = yaml.safe_load(config.read_text())['/**']['ros__parameters'][
+        'robot.pattern']
+    args.pattern, args.joints = pattern, len(pattern)
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(60, 101)))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    import tempfile
+    logdir = Path(tempfile.mkdtemp(prefix='tspfl_bench_'))
+    print(f'closed-loop bench: {pattern}, domain {os.environ["ROS_DOMAIN_ID"]}'
+          f', logs in {logdir}', flush=True)
+    pp1 = pingpong(args, logdir, 'before')
+    print(f'  ping-pong (before): {pp1:.0f} round trips/s', flush=True)
+    cl = closed_loop(args, logdir, config)
+    print(f'  closed loop: {cl["cycles_per_s"]:.0f} cycles/s', flush=True)
+    pp2 = pingpong(args, logdir, 'after')
+    print(f'  ping-pong (after): {pp2:.0f} round trips/s', flush=True)
+    pp = (pp1 + pp2) / 2
+    ratio = cl['cycles_per_s'] / pp
+    rows = [
+        ('physics step / control period', f'{cl["physics_step"] * 1e3:g} ms / '
+                                          f'{cl["control_period"] * 1e3:g} ms'),
+        ('bare ping-pong, JointState', f'{pp1:.0f} / {pp2:.0f} round trips/s '
+                                       '(before / after)'),
+        ('closed loop (lockstep)', f'{cl["cycles_per_s"]:.0f} cycles/s'),
+        ('sim time per wall second', f'{cl["sim_per_wall"]:.2f} s/s'),
+        ('closed loop / ping-pong', f'{100 * ratio:.0f}%'),
+        ('sim: command in -> state out', f'{cl["sim_step"] * 1e6:.0f} us'),
+        ('sim: whole cycle (+ markers)', f'{cl["sim_cycle"] * 1e6:.0f} us'),
+        ('controller: state in -> command', f'{cl["ctl_mean"] * 1e6:.0f} us mean, '
+                                            f'{cl["ctl_p95"] * 1e6:.0f} us p95 '
+                                            f'({cl["ctl_samples"]} samples)'),
+        ('cycle time, DDS round trip', f'{1e6 / cl["cycles_per_s"]:.0f} us, '
+                                       f'{1e6 / pp:.0f} us'),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print()
+    print(f'| {"quantity".ljust(width)} | value |')
+    print(f'|{"-" * (width + 2)}|-------|')
+    for k, v in rows:
+        print(f'| {k.ljust(width)} | {v} |')
+    print()
+    faster = cl['sim_per_wall'] > 1.0
+    print(f'target: faster than real time at '
+          f'{1 / cl["control_period"]:.0f} Hz control: '
+          f'{"MET" if faster else "NOT MET"} ({cl["sim_per_wall"]:.2f} x)')
+    print(f'target: closed loop >= 70% of ping-pong: '
+          f'{"MET" if ratio >= 0.7 else "NOT MET"} ({100 * ratio:.0f}%)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
