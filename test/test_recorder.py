@@ -374,3 +374,24 @@ def test_write_error_stops_recording_and_nothing_else_breaks(launch, tmp_path):
     n = len(decoded['/joint_states'])
     assert 0 < n < 4000 and counts['/joint_states'] == n
     assert (bag / 'full_0.mcap').stat().st_size <= 100_000
+
+
+def test_recording_options_and_default_bag_names(tmp_path, monkeypatch):
+    import argparse
+    from tspfl_bringup import recording
+    monkeypatch.chdir(tmp_path)
+    ap = argparse.ArgumentParser()
+    recording.add_recording_arguments(ap)
+    default = recording.bag_dir_from_args(ap.parse_args([]), 'paaaa')
+    assert re.fullmatch(r'bags/\d{4}-\d\d-\d\d_\d\d-\d\d-\d\d_paaaa', str(default))
+    assert recording.bag_dir_from_args(ap.parse_args(['--no-bag']), 'paaaa') is None
+    assert recording.bag_dir_from_args(ap.parse_args(['--bag', 'b/x']), 'pa') == Path('b/x')
+    first = recording.default_bag_dir('config/papaa.yaml')
+    assert first.name.endswith('_papaa')
+    first.mkdir(parents=True)
+    again = recording.default_bag_dir('papaa')
+    assert again != first and not again.exists() and again.name.endswith(('_papaa', '-2'))
+    # the bringup takes the same options (it records by default)
+    from tspfl_bringup.bringup import parse_args
+    assert parse_args([]).no_bag is False and parse_args([]).bag == ''
+    assert parse_args(['--no-bag']).no_bag and parse_args(['--bag', 'd']).bag == 'd'

@@ -420,10 +420,13 @@ def format_summary(s: dict) -> str:
     L = [f'=== {s["bag"]} ===']
     for w in s['warnings']:
         L.append(f'WARNING: {w}')
+    rate = ((s['joint_samples'] - 1) / s['sim_duration']
+            if s['sim_duration'] > 0 else 0.0)
     L.append(f'{s["message_count"]} messages over {s["duration"]:.2f} s '
              f'(receive time); {s["joint_samples"]} joint states over '
-             f'{s["sim_duration"]:.3f} s of sim time; t = 0 at '
-             f'{s["t0_source"]}')
+             f'{s["sim_duration"]:.3f} s of sim time ({rate:.0f} Hz of sim '
+             f'time); t = 0 at {s["t0_source"]}')
+    L.append('rates below are per second of receive (wall) time')
     L.append(f'{"topic":<22} {"type":<36} {"count":>7} {"rate Hz":>9}')
     for name, t in s['topics'].items():
         L.append(f'{name:<22} {t["type"]:<36} {t["count"]:>7} '
@@ -716,6 +719,11 @@ def parse_args(argv):
                     help='rad: theta_com counts as vertical within this of pi')
     ap.add_argument('--no-gif', action='store_true',
                     help='skip the animated GIF')
+    ap.add_argument('--gif-size', type=int, default=320,
+                    help='pixels, width and height of the GIF')
+    ap.add_argument('--gif-frames', type=int, default=200,
+                    help='at most this many GIF frames (15 per second of '
+                         'sim time below that)')
     ap.add_argument('--no-figures', action='store_true',
                     help='print the summary only')
     ap.add_argument('--json', default='',
@@ -724,6 +732,8 @@ def parse_args(argv):
     args = ap.parse_args(argv)
     if not (math.isfinite(args.tolerance) and args.tolerance > 0):
         ap.error('--tolerance: must be > 0')
+    if not (64 <= args.gif_size <= 2000 and 2 <= args.gif_frames <= 5000):
+        ap.error('--gif-size: 64..2000 pixels; --gif-frames: 2..5000')
     return args
 
 
@@ -763,8 +773,9 @@ def main(argv=None) -> int:
                              ('poses.png', fig_poses)):
                 if fn(run, out / (prefix + name)):
                     written.append(out / (prefix + name))
-            if not args.no_gif and write_gif(run, out / (prefix
-                                                         + 'swing_up.gif')):
+            if not args.no_gif and write_gif(
+                    run, out / (prefix + 'swing_up.gif'), size=args.gif_size,
+                    max_frames=args.gif_frames):
                 written.append(out / (prefix + 'swing_up.gif'))
         text = '\n\n'.join(format_summary(s) for s in summaries)
         (out / 'summary.txt').write_text(text + '\n')
