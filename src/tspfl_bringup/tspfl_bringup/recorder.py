@@ -146,6 +146,7 @@ class _Channel:
         self.seq = _Sequence()
         self.received = 0
         self.publishers = 1        # matched publishers, looked up now and then
+        self.type_checked = False  # a type mismatch was reported
 
 
 class RecorderNode(Node):
@@ -254,6 +255,20 @@ class RecorderNode(Node):
             channel.publishers = channel.sub.get_publisher_count()
         missing = [n for n, t in self.wanted.items()
                    if n not in self.channels]
+        silent = [c for c in self.channels.values()
+                  if c.received == 0 and not c.type_checked]
+        if not missing and not self.all_topics and not silent:
+            return
+        # a topic subscribed with the suite's type whose publishers offer
+        # another type matches none of them: say so, once
+        for c in silent:
+            types = {i.topic_type for i in
+                     self.get_publishers_info_by_topic(c.name)}
+            if types and c.type not in types:
+                c.type_checked = True
+                self.get_logger().warning(
+                    f'not recording {c.name}: its publishers offer '
+                    f'{sorted(types)}, the recorder subscribed {c.type}')
         if not missing and not self.all_topics:
             return
         for name, types in self.get_topic_names_and_types():
