@@ -231,7 +231,11 @@ def test_replan_settings_are_checked():
 
 
 def test_rank_watch_grace():
-    w = RankWatch(1e-6, 0.1)
+    w = RankWatch(1e-6, 0.1, min_cycles=2)
+    # a jump of sim time between two cycles is not time spent
+    assert not w.degenerate(0.0, 0.0) and not w.degenerate(0.5, 0.0)
+    assert w.degenerate(0.6, 0.0)
+    w.reset()
     assert not w.degenerate(0.0, 0.0)           # hanging start: rank loss
     assert not w.degenerate(0.05, 1e-9)
     assert not w.degenerate(0.1, 1e-9)

@@ -43,7 +43,7 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
     states = probe.record('/controller_state', ControllerState, keep=200)
     commands = probe.record('/effort_command', JointState, keep=200)
     sim, ctl, plan = start_loop(launch, 'realtime', 'joint_state_timeout:=0.3',
-                                'state_period:=0.0', plan_depth=20)
+                                'state_period:=0.0', plan_depth=15)
 
     def logs():
         return '\n'.join(p.describe() for p in (sim, ctl, plan))

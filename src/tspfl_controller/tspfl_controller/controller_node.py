@@ -105,8 +105,9 @@ PARAMETERS = {
     'gains.rank_threshold': (_G.rank_threshold, 'units of Jbar: '
                                                 'sigma_min(Jbar) below this '
                                                 'counts as rank loss'),
-    'safety.rank_grace': (0.1, 's of sim time Jbar may stay rank-degenerate '
-                               '(damped law) before zero torque'),
+    'safety.rank_grace': (0.1, 's of sim time (and as many control cycles) '
+                               'Jbar may stay rank-degenerate (damped law) '
+                               'before zero torque'),
     'replan.enabled': (_R.enabled, 're-plan from the actual state when '
                                    'tracking fails'),
     'replan.error_threshold': (list(map(float, _R.error_threshold)),
@@ -208,8 +209,10 @@ class ControllerNode(Node):
             window=p['replan.window'], min_interval=p['replan.min_interval'],
             max_attempts=p['replan.max_attempts']).validate()
         self.monitor = ReplanMonitor(self.replan_settings)
-        self.rank = RankWatch(self.gains.rank_threshold, p['safety.rank_grace'])
         self.period_ns = int(round(p['control_period'] * 1e9))
+        self.rank = RankWatch(self.gains.rank_threshold, p['safety.rank_grace'],
+                              min_cycles=round(p['safety.rank_grace']
+                                               / p['control_period']))
 
         self.A = self.robot.actuated
         self.names = list(self.robot.joint_names)

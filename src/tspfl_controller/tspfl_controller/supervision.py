@@ -116,22 +116,30 @@ class ReplanMonitor:
 
 
 class RankWatch:
-    """sigma_min(Jbar) below ``threshold`` for longer than ``grace`` s."""
+    """sigma_min(Jbar) below ``threshold`` for longer than ``grace`` s and
+    for at least ``min_cycles`` control cycles in a row (so that a jump of
+    sim time between two cycles, e.g. a simulator catching up with the wall
+    clock, does not count as time the law had to leave the rank loss)."""
 
-    def __init__(self, threshold: float, grace: float):
+    def __init__(self, threshold: float, grace: float, min_cycles: int = 1):
         self.threshold, self.grace = threshold, grace
+        self.min_cycles = max(1, int(min_cycles))
         self.low_since: Optional[float] = None
+        self.low_cycles = 0
 
     def reset(self) -> None:
         self.low_since = None
+        self.low_cycles = 0
 
     def degenerate(self, t: float, sigma_min: float) -> bool:
         if sigma_min >= self.threshold:
-            self.low_since = None
+            self.reset()
             return False
         if self.low_since is None:
             self.low_since = t
-        return t - self.low_since > self.grace
+        self.low_cycles += 1
+        return (t - self.low_since > self.grace
+                and self.low_cycles > self.min_cycles)
 
 
 def target_point(task, y_desired, radius_now: float):

@@ -21,7 +21,9 @@ Timing (parameter ``mode``):
   keeps serving its reset service and parameters.
 - ``realtime``: paced by the wall clock (times ``realtime.real_time_factor``);
   the latest accepted command is held, and replaced by zero torque when none
-  arrived for ``realtime.command_timeout`` of sim time.
+  arrived for ``realtime.command_timeout`` of sim time. More than
+  MAX_CATCH_UP periods behind the wall clock, sim time slows down instead of
+  jumping (said in a throttled warning; real_time_factor on /sim/status).
 
 The math lives in :mod:`tspfl_sim.simulator`; this file only wires it. The
 effort-command subscription (and the realtime pacing timer) sit on a small
@@ -100,6 +102,11 @@ ARRAY_PARAMETERS = {
 }
 
 STEADY = ClockType.STEADY_TIME
+#: realtime: at most this many publish periods are integrated at once to
+#: catch up with the wall clock; further behind, sim time slows down instead
+#: (as a simulator that cannot keep up does), so that the controller still
+#: sees every period
+MAX_CATCH_UP = 5
 RCLError = _rclpy.RCLError
 
 
@@ -425,9 +432,10 @@ class SimNode(Node):
         periods = (target - self.sim.time_ns) // self.period_ns
         if periods <= 0:
             return
-        if periods > 50:                # far behind (suspended, overloaded)
+        if periods > MAX_CATCH_UP:      # behind: overloaded or suspended
             self.warn('behind', f'realtime: {periods * self.period_ns * 1e-9:.3f}'
-                      f' s behind the wall clock; skipping ahead')
+                      f' s behind the wall clock: the simulation runs slower '
+                      f'than real time (see real_time_factor on /sim/status)')
             self.rt_anchor = (time.monotonic(), self.sim.time_ns)
             periods = 1
         timeout = self.params['realtime.command_timeout']
