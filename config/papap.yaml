@@ -35,7 +35,8 @@ planner:
     search.branching: 2.0                 # K: leaves kept per depth B = K N^p when nodes_per_depth = 0
     search.nodes_per_depth: 0             # B, leaves kept per depth (0 = K N^p)
     search.step_duration: 0.15            # s, dT: how long each action is held
-    search.substep: 0.005                 # s, RK4 step inside dT
+    search.substep: 0.005                 # s, longest RK4 step inside dT
+    search.substep_angle: 0.25            # rad a joint may turn in one RK4 step (shorter steps for fast joints)
     search.law: min_torque                # 'min_torque' (Theorem 2, least-torque null space) or 'min_norm' (Theorem 1, the paper's)
     search.action_grid: least_torque      # 'least_torque' (grid centred per node on its least-torque action) or 'fixed' (the paper's)
     search.action_half_width: [1.5, 1.0]  # rad/s^2 and m/s^2 per task coordinate: half width of the action grid
@@ -47,6 +48,8 @@ planner:
     search.whirl_limit: false             # forbid |q_i| > pi (i >= 2) along every step
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)
     search.max_time: 60.0                 # s, default wall-clock budget of one search
+    search.goal_headroom: 0.5             # the search aims at theta_tolerance * (1 - this)
+    search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
     goal.level: 1                         # goal level searched for by default: 1, 2 or 3
     goal.theta_tolerance: 0.1             # rad, |theta_com - pi| accepted as upright
     goal.radius_fraction: 0.8             # of the straight chain r_com, least accepted r_com

@@ -66,6 +66,10 @@ SEARCH_DESCRIPTIONS = {
     'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '
                        'limit)',
     'max_time': 's, default wall-clock budget of one search',
+    'goal_headroom': 'the search aims at theta_tolerance * (1 - this) (and a '
+                     'slightly larger r_com), in [0, 1)',
+    'goal_weight': 'metric weight of the COM angle and r_com shortfall near '
+                   'the goal energy (0 = the paper\'s metric)',
 }
 GOAL_DESCRIPTIONS = {
     'level': 'goal level searched for by default: 1, 2 or 3',
