@@ -69,6 +69,8 @@ def run(label, pattern, opts, robot_kw, seeds, max_time):
         rows.append(dict(seed=seed, level=res.level, verified=out.success,
                          search_time=res.stats.wall_time, wall=wall,
                          sims=res.stats.children_simulated,
+                         per_depth=res.stats.candidates
+                         / max(res.stats.depth_reached, 1),
                          rate=res.stats.simulations_per_second,
                          depth=res.stats.depth_reached,
                          winding=float(np.max(res.winding[1:]))
@@ -84,7 +86,8 @@ def run(label, pattern, opts, robot_kw, seeds, max_time):
 def table(results):
     head = (f'{"configuration":32s} {"seeds":>5s} {"L1":>3s} {"L2":>3s} '
             f'{"L3":>3s} {"verif":>5s} {"median s":>8s} {"worst s":>8s} '
-            f'{"sims (med)":>10s} {"sims/s":>8s} {"/1.9M":>6s} {"wind":>5s}')
+            f'{"sims (med)":>10s} {"cand/depth":>10s} {"sims/s":>8s} '
+            f'{"/1.9M":>6s} {"wind":>5s}')
     lines = [head, '-' * len(head)]
     for label, rows in results:
         times = [r['search_time'] for r in rows]
@@ -95,11 +98,15 @@ def table(results):
             f'{label:32s} {len(rows):5d} {count[0]:3d} {count[1]:3d} '
             f'{count[2]:3d} {sum(r["verified"] for r in rows):5d} '
             f'{statistics.median(times):8.1f} {max(times):8.1f} '
-            f'{sims:10.0f} {rate:8.0f} {sims / PAPER_SIMULATIONS:6.2f} '
+            f'{sims:10.0f} '
+            f'{statistics.median(r["per_depth"] for r in rows):10.0f} '
+            f'{rate:8.0f} {sims / PAPER_SIMULATIONS:6.2f} '
             f'{statistics.median(r["winding"] for r in rows):5.1f}')
     lines.append('L1..L3: seeds whose search reached goal level 1..3; verif: '
-                 'plans that passed the segment and closed-loop checks; wind: '
-                 'median largest |q_i| (i >= 2, rad) along the plan.')
+                 'plans that passed the segment and closed-loop checks; '
+                 'cand/depth: node-action pairs per depth (B N^p, whatever '
+                 'the number of links); wind: median largest |q_i| (i >= 2, '
+                 'rad) along the plan.')
     return '\n'.join(lines)
 
 

@@ -8,4 +8,12 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # shellcheck disable=SC1091
 source setup_env.sh
 export MPLBACKEND=Agg
+if [ "$#" -eq 0 ]; then
+    # The paper's PAAAA robot plans too slowly and too rarely survives the
+    # closed-loop check for a demo yet (README, planner results); the
+    # Acrobot swings up in about half a minute. `make demo ARGS='--robot
+    # paaaa'` runs the paper's robot.
+    echo "demo: the Acrobot (config/pa.yaml); make demo ARGS='--robot paaaa' for the 5-link robot"
+    set -- --robot pa
+fi
 exec tspfl_bringup "$@"
