@@ -42,7 +42,7 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path):
     from tspfl_sim.model import Robot
     js = probe.record('/joint_states', JointState, depth=5000)
     summary_path = tmp_path / 'summary.json'
-    run = launch.command([BRINGUP, '--robot', 'pa', '--seed', '1',
+    run = launch.command([BRINGUP, '--robot', 'pa', '--seed', '1', '--no-bag',
                           '--summary-json', summary_path,
                           '--log-dir', tmp_path / 'nodes', '--timeout', '600'],
                          name='bringup')
@@ -101,7 +101,7 @@ def test_ctrl_c_on_the_bringup_leaves_no_process_behind(launch, tmp_path):
     """SIGINT to the bringup's process group (what Ctrl-C in a terminal
     sends), while the planner is busy planning: every node process and its
     process group is gone afterwards."""
-    run = launch.command([BRINGUP, '--robot', 'paaaa', '--seed', '2',
+    run = launch.command([BRINGUP, '--robot', 'paaaa', '--seed', '2', '--bag', tmp_path / 'bag',
                           '--log-dir', tmp_path / 'nodes'], name='bringup')
     m = run.wait_for_output(r'started sim \(pid (\d+)\), planner \(pid (\d+)\), '
                             r'controller \(pid (\d+)\)', timeout=60)
