@@ -48,13 +48,10 @@ import time
 from typing import Optional
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
@@ -70,7 +67,7 @@ from tspfl_controller.task_space import PointPolar, make_task_space
 from tspfl_controller.tracking import TrackingGains, tracking_control
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import loop_node, spin_loop_and_rest
+from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
 
 _G = TrackingGains()
 _R = ReplanSettings()
@@ -143,7 +140,6 @@ PARAMETERS = {
     'replan.service': ('/plan_swing_up', 'name of the planning service'),
 }
 
-RCLError = _rclpy.RCLError
 
 IDLE, TRACKING, HOLDING, SAFE = (ControllerState.MODE_IDLE,
                                  ControllerState.MODE_TRACKING,
@@ -607,26 +603,14 @@ class ControllerNode(Node):
                              stamp, q, dq)
 
 
+def _close(node):
+    node.loop.destroy_node()
+    node.destroy_node()
+
+
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        spin_loop_and_rest(node.loop, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # Ctrl-C shuts the context down, possibly while a callback publishes
-        if rclpy.ok():
-            raise
-    except ValueError as exc:       # a bad parameter: say which, exit non-zero
-        print(f'controller: {exc}', flush=True)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.loop.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('controller', ControllerNode, lambda node: spin_loop_and_rest(node.loop, node),
+             _close, args)
 
 
 if __name__ == '__main__':

@@ -15,10 +15,9 @@ import threading
 from dataclasses import fields
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
@@ -35,6 +34,7 @@ from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
 from tspfl_planner.search import SearchOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
+from tspfl_sim.spinning import run_node
 
 #: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
 NODE_DEFAULTS = SearchOptions(max_time=60.0)
@@ -255,24 +255,19 @@ class PlannerNode(Node):
         return resp
 
 
+def _spin(node):
+    executor = MultiThreadedExecutor(num_threads=3)
+    executor.add_node(node)
+    executor.spin()
+
+
+def _close(node):
+    node._stopping = True   # a search in progress stops at its next depth
+    node.destroy_node()
+
+
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:  # a bad parameter: say which, exit non-zero
-        print(f'planner: {exc}', flush=True)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node._stopping = True
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('planner', PlannerNode, _spin, _close, args)
 
 
 if __name__ == '__main__':

@@ -37,13 +37,10 @@ import math
 import time
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
@@ -58,7 +55,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from tspfl_sim.dynamics import NonFiniteStateError
 from tspfl_sim.model import Robot, to_urdf
 from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import loop_node, spin_loop_and_rest
+from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
 from tspfl_sim.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
                                  Simulator, period_steps)
 
@@ -107,7 +104,6 @@ STEADY = ClockType.STEADY_TIME
 #: (as a simulator that cannot keep up does), so that the controller still
 #: sees every period
 MAX_CATCH_UP = 5
-RCLError = _rclpy.RCLError
 
 
 def stamp_of(ns: int) -> Time:
@@ -491,26 +487,14 @@ class SimNode(Node):
         return resp
 
 
+def _close(node):
+    node.loop.destroy_node()
+    node.destroy_node()
+
+
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        spin_loop_and_rest(node.loop, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # Ctrl-C shuts the context down, possibly while a callback publishes
-        if rclpy.ok():
-            raise
-    except ValueError as exc:       # a bad parameter: say which, exit non-zero
-        print(f'sim: {exc}', flush=True)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.loop.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('sim', SimNode, lambda node: spin_loop_and_rest(node.loop, node),
+             _close, args)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,8 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 
@@ -51,3 +52,31 @@ def spin_loop_and_rest(loop: Node, rest: Node, *,
     finally:
         hot.shutdown(timeout_sec=0.1)
         other.shutdown(timeout_sec=0.1)
+
+
+def run_node(label: str, make_node, spin, close=None, args=None) -> None:
+    """The main() of every tspfl node, in the Jazzy idiom: init, build the
+    node, spin until Ctrl-C or shutdown, then destroy and shut down.
+
+    A ValueError while building (a bad parameter) is printed with ``label``
+    and exits with status 2. ``close(node)`` destroys the node (default:
+    ``node.destroy_node()``).
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        # Ctrl-C shuts the context down, possibly while a callback publishes
+        if rclpy.ok():
+            raise
+    except ValueError as exc:
+        print(f'{label}: {exc}', flush=True)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            (close or Node.destroy_node)(node)
+        rclpy.try_shutdown()
