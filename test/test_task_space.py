@@ -22,16 +22,19 @@ def _diff(task, a, b):
     return np.where(periodic, wrap_angle(d), d) if periodic.size else d
 
 
-@pytest.mark.parametrize('pattern', FD_PATTERNS)
-@pytest.mark.parametrize('name', sorted(TASK_SPACES))
+# every task space on every pattern, but y = q1 where there is no q1
+FD_CASES = [(pattern, name) for pattern in FD_PATTERNS
+            for name in sorted(TASK_SPACES)
+            if not (name == 'noncollocated' and 'P' not in pattern)]
+
+
+@pytest.mark.parametrize('pattern,name', FD_CASES)
 def test_jacobian_and_drift_match_finite_differences(pattern, name):
     """J = df/dq by central differences (h = 1e-6); the drift J'q' is y''
     along q(t) = q + q' t (zero joint acceleration), by the 4th-order
     central second difference of y(t) (h = 2.5e-4 s); y' = J q'."""
     robot = Robot.from_pattern(pattern)
     task = make_task_space(name)
-    if name == 'noncollocated' and not robot.passive.size:
-        pytest.skip('no passive joint')
     rng = np.random.default_rng(11 + FD_PATTERNS.index(pattern))
     f = lambda q: task.evaluate(robot, q, np.zeros(robot.n)).y  # noqa: E731
     for _ in range(25):
