@@ -47,7 +47,7 @@ planner:
     search.posture_weight: 0.05           # metric weight of the base-weighted |q_i| / pi, i >= 2
     search.whirl_limit: false             # forbid |q_i| > pi (i >= 2) along every step
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)
-    search.max_time: 60.0                 # s, default wall-clock budget of one search
+    search.max_time: 180.0                # s, wall-clock budget of a request (all attempts together)
     search.goal_headroom: 0.5             # the search aims at theta_tolerance * (1 - this)
     search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
     goal.level: 1                         # goal level searched for by default: 1, 2 or 3
