@@ -16,6 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# angles to (-pi, pi]: the task spaces' own helper
+from tspfl_controller.task_space import wrap_angle as wrap  # noqa: F401
+
 LEVEL_NONE, LEVEL_COM_UPRIGHT, LEVEL_NO_WHIRL, LEVEL_STRAIGHT = 0, 1, 2, 3
 LEVEL_NAMES = {0: 'none', 1: 'com upright', 2: 'no whirl',
                3: 'straight and slow'}
@@ -37,10 +40,6 @@ class GoalSpec:
             x = getattr(self, name)
             if not (np.isfinite(x) and x > 0):
                 raise ValueError(f'{name}: must be positive, got {x}')
-
-
-def wrap(x):
-    return np.pi - np.mod(np.pi - np.asarray(x), 2.0 * np.pi)
 
 
 def whirl_bounds(n: int):

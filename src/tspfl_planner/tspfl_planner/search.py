@@ -200,9 +200,10 @@ def _action_offsets(opts: SearchOptions) -> np.ndarray:
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing='ij')], 1)
 
 
-def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, e_goal,
+def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, e_goal,
            r_straight):
     """Algorithm 2's distance (B,): lower is closer to the goal.
+    ``com`` (B, 2) is (theta_com, r_com) of the states.
 
     The paper's terms: the energy difference to the goal, and a weighted sum
     of each joint's distance from the straight pose (on unwound angles),
@@ -222,11 +223,9 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, e_goal,
     bend[:, 0] = np.maximum(bend[:, 0] - np.pi, 0.0)
     cost = cost + opts.posture_weight * (bend @ w) / np.pi
     if opts.goal_weight > 0:
-        y, _, _, _ = kernels.point_polar_batch(p, q, dq, 'com',
-                                               ('angle', 'radius'))
         near = np.clip(1.0 - e_err / 0.3, 0.0, 1.0)
-        aim = (np.abs(wrap(y[:, 0] - np.pi)) / np.pi
-               + np.maximum(r_straight - y[:, 1], 0.0) / r_straight)
+        aim = (np.abs(wrap(com[:, 0] - np.pi)) / np.pi
+               + np.maximum(r_straight - com[:, 1], 0.0) / r_straight)
         cost = cost + opts.goal_weight * near * aim
     return cost
 
@@ -368,7 +367,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         parent, tau, v_new = parent[alive], tau[alive], v_new[alive]
         q_new, dq_new, wind_new = q_new[alive], dq_new[alive], wind_new[alive]
         counts = counts[alive]
-        cost = metric(p, opts, q_new, dq_new, e_goal, r_straight)
+        cost = metric(p, opts, q_new, dq_new, y[alive], e_goal, r_straight)
         if alive.size > B:
             sel = prune(rng, cost, B, opts.pruning_alpha)
         else:

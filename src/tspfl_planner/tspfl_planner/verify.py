@@ -22,8 +22,8 @@ import numpy as np
 
 from tspfl_controller.task_space import make_task_space
 from tspfl_controller.tracking import TrackingGains, tracking_control
-from tspfl_planner.goals import GoalSpec, goal_levels
-from tspfl_sim.dynamics import center_of_mass, rk4_step
+from tspfl_planner.goals import GoalSpec, goal_levels, wrap
+from tspfl_sim.dynamics import rk4_step
 from tspfl_sim.model import Robot
 
 
@@ -94,6 +94,7 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
     plus ``hold`` s holding the last target."""
     goal = goal or plan.result.options.goal
     task = make_task_space(plan.task)
+    com_polar = make_task_space('com_polar')   # (theta_com, r_com) for goals
     traj = plan.trajectory
     q, dq = traj.q[0].copy(), traj.dq[0].copy()
     per = max(1, int(round(control_period / physics_step)))
@@ -115,9 +116,7 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
             sat_count += bool(np.any(out.saturated))
             if t <= plan.duration:
                 errs.append(out.error)
-            com, vcom = center_of_mass(robot, q, dq)
-            theta = np.arctan2(com[1], -com[2])
-            r = np.hypot(com[1], com[2])
+            theta, r = com_polar.evaluate(robot, q, dq).y
             lvl = int(goal_levels(goal, np.array([theta]), np.array([r]),
                                   r_straight, q[None], dq[None],
                                   winding[None])[0])
@@ -134,8 +133,7 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             break
         winding = np.maximum(winding, np.abs(q))
-    com, _ = center_of_mass(robot, q, dq)
-    final_err = abs(np.pi - abs(np.arctan2(com[1], -com[2])))
+    final_err = abs(wrap(com_polar.evaluate(robot, q, dq).y[0] - np.pi))
     errs = np.array(errs) if errs else np.zeros((1, traj.y.shape[1]))
     return ClosedLoopReport(
         level=best_level, time_reached=t_reached,
