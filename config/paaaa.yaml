@@ -35,8 +35,10 @@ planner:
     search.branching: 2.0                 # K: leaves kept per depth B = K N^p when nodes_per_depth = 0
     search.nodes_per_depth: 0             # B, leaves kept per depth (0 = K N^p)
     search.step_duration: 0.15            # s, dT: how long each action is held
-    search.substep: 0.005                 # s, longest RK4 step inside dT
-    search.substep_angle: 0.25            # rad a joint may turn in one RK4 step (shorter steps for fast joints)
+    search.integrator: dopri5             # 'dopri5' (Dormand-Prince 5(4), error-controlled) or 'rk4' (fixed substeps)
+    search.tolerance: 3.0e-05             # rad and rad/s, dopri5's largest local error per step
+    search.substep: 0.03                  # s, longest integration step inside dT
+    search.substep_angle: 0.25            # rad a joint may turn in one RK4 step (rk4 only)
     search.law: min_torque                # 'min_torque' (Theorem 2, least-torque null space) or 'min_norm' (Theorem 1, the paper's)
     search.action_grid: least_torque      # 'least_torque' (grid centred per node on its least-torque action) or 'fixed' (the paper's)
     search.action_half_width: [1.5, 1.0]  # rad/s^2 and m/s^2 per task coordinate: half width of the action grid

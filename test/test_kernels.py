@@ -89,9 +89,9 @@ def test_batch_rk4_matches_pinocchio_rk4(pattern):
     q, dq = random_states(robot, rng, 6)
     tau = np.zeros_like(q)
     tau[:, robot.actuated] = rng.uniform(-2, 2, (len(q), robot.actuated.size))
-    q1, dq1, ok, steps, counts = kernels.simulate_batch(
+    q1, dq1, ok, goal_time, counts = kernels.simulate_batch(
         p, q, dq, tau, duration=0.15, substep=0.01)
-    assert np.all(counts == 15) and np.all(steps == 0)
+    assert np.all(counts == 15) and np.all(goal_time == 0)
     assert ok.all()
     for b in range(len(q)):
         qq, vv = q[b].copy(), dq[b].copy()
@@ -106,9 +106,48 @@ def test_batch_rk4_matches_pinocchio_rk4(pattern):
     np.testing.assert_array_equal(dense_dq[-1], dq1[0])
 
 
-def test_constraints_checked_at_every_substep():
+@pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP'])
+@pytest.mark.parametrize('tolerance', [1e-4, 1e-6])
+def test_dopri5_matches_pinocchio_within_its_tolerance(pattern, tolerance):
+    """Error-controlled Dormand-Prince against Pinocchio's RK4 at 0.05 ms
+    (itself ~1e-8 off here), also for whirling joints (~50 rad/s): the error
+    over a 0.15 s segment stays within a few step tolerances, and a tighter
+    tolerance takes more steps."""
+    rng = np.random.default_rng(5)
+    robot = Robot.from_pattern(pattern)
+    p = kernels.chain_params(robot)
+    q, dq = random_states(robot, rng, 4)
+    dq[2:] *= 10.0
+    tau = np.zeros_like(q)
+    tau[:, robot.actuated] = rng.uniform(-2, 2, (len(q), robot.actuated.size))
+    q1, dq1, ok, goal_time, counts = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.15, substep=0.03, integrator='dopri5',
+        tolerance=tolerance)
+    assert ok.all() and np.all(goal_time == 0) and np.all(counts >= 5)
+    for b in range(len(q)):
+        qq, vv = q[b].copy(), dq[b].copy()
+        for _ in range(3000):
+            qq, vv = rk4_step(robot, qq, vv, tau[b], 0.15 / 3000)
+        err = max(np.abs(q1[b] - qq).max(), np.abs(dq1[b] - vv).max())
+        assert err < 20 * tolerance, (b, err)
+    _, _, _, _, coarse = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.15, substep=0.03, integrator='dopri5',
+        tolerance=100 * tolerance)
+    assert np.all(coarse <= counts) and np.any(coarse < counts)
+
+
+def test_unknown_integrator_is_refused():
+    p = kernels.chain_params(Robot.from_pattern('PA'))
+    with pytest.raises(ValueError, match='integrator'):
+        kernels.simulate_batch(p, np.zeros((1, 2)), np.zeros((1, 2)),
+                               np.zeros((1, 2)), duration=0.1, substep=0.01,
+                               integrator='euler')
+
+
+@pytest.mark.parametrize('integrator', ['rk4', 'dopri5'])
+def test_constraints_checked_along_the_step(integrator):
     """A child that crosses a bound inside the step and comes back is still
-    refused: bounds are checked at substeps, not only at the end."""
+    refused: bounds are checked at (sub)steps, not only at the end."""
     robot = Robot.from_pattern('PA')
     p = kernels.chain_params(robot)
     # from q1 = 0.3 rad at 1.5 rad/s the pendulum rises to about 0.39 rad
@@ -116,15 +155,16 @@ def test_constraints_checked_at_every_substep():
     q = np.array([[0.3, 0.0]])
     dq = np.array([[1.5, 0.0]])
     tau = np.zeros((1, 2))
+    kw = dict(integrator=integrator, substep=0.01)
     q_end, _, ok_free, _, _ = kernels.simulate_batch(
-        p, q, dq, tau, duration=0.8, substep=0.01)
+        p, q, dq, tau, duration=0.8, **kw)
     assert ok_free[0] and abs(q_end[0, 0]) < 0.35
     _, _, ok, _, _ = kernels.simulate_batch(
-        p, q, dq, tau, duration=0.8, substep=0.01, lower=[-0.35, -9.0],
-        upper=[0.35, 9.0])
+        p, q, dq, tau, duration=0.8, lower=[-0.35, -9.0], upper=[0.35, 9.0],
+        **kw)
     assert not ok[0]
     _, _, ok, _, _ = kernels.simulate_batch(p, q, dq * 10, tau, duration=0.05,
-                                            substep=0.01, max_speed=5.0)
+                                            max_speed=5.0, **kw)
     assert not ok[0]
 
 
@@ -139,10 +179,11 @@ def test_goal_met_between_knots_stops_the_child():
     tau = np.zeros((1, 2))
     r = robot.straight_com_radius()
     goal = kernels.goal_vector(0.05, 0.8 * r)
-    q1, dq1, ok, steps, counts = kernels.simulate_batch(
+    q1, dq1, ok, goal_time, counts = kernels.simulate_batch(
         p, q, dq, tau, duration=0.3, substep=0.005, goal=goal)
-    assert ok[0] and 0 < steps[0] < 60 and counts[0] == 60
     h = 0.3 / counts[0]
+    steps = np.rint(goal_time / h).astype(int)
+    assert ok[0] and 0 < steps[0] < 60 and counts[0] == 60
     y, _, _, _ = kernels.point_polar_batch(p, q1, dq1, 'com',
                                            ('angle', 'radius'))
     assert np.pi - abs(y[0, 0]) < 0.05
@@ -154,6 +195,39 @@ def test_goal_met_between_knots_stops_the_child():
     y_prev, _, _, _ = kernels.point_polar_batch(
         p, dense_q[-2:-1], dense_q[-2:-1] * 0, 'com', ('angle', 'radius'))
     assert np.pi - abs(y_prev[0, 0]) >= 0.05
+
+
+def test_dopri5_stops_at_the_goal_inside_a_step():
+    """dopri5 tests the goal on its dense output every goal_dt s near the
+    top: it stops at the first sample in the goal, with the state there
+    (Pinocchio agrees), and goal_dt earlier the goal was not met."""
+    robot = Robot.from_pattern('PA')
+    p = kernels.chain_params(robot)
+    q = np.array([[np.pi - 0.3, 0.0]])
+    dq = np.array([[3.0, 0.0]])
+    tau = np.zeros((1, 2))
+    r = robot.straight_com_radius()
+    goal = kernels.goal_vector(0.05, 0.8 * r)
+    q1, dq1, ok, goal_time, _ = kernels.simulate_batch(
+        p, q, dq, tau, duration=0.3, substep=0.03, integrator='dopri5',
+        tolerance=1e-7, goal=goal, goal_dt=0.002)
+    assert ok[0] and 0 < goal_time[0] < 0.3
+
+    def top_distance(qq, vv):
+        y, _, _, _ = kernels.point_polar_batch(p, qq[None], vv[None], 'com',
+                                               ('angle', 'radius'))
+        return np.pi - abs(y[0, 0])
+    assert top_distance(q1[0], dq1[0]) < 0.05
+    qq, vv = q[0].copy(), dq[0].copy()
+    steps = 1000
+    for _ in range(steps):
+        qq, vv = rk4_step(robot, qq, vv, tau[0], goal_time[0] / steps)
+    np.testing.assert_allclose(q1[0], qq, atol=1e-6)
+    np.testing.assert_allclose(dq1[0], vv, atol=1e-6)
+    qe, ve = q[0].copy(), dq[0].copy()
+    for _ in range(steps):
+        qe, ve = rk4_step(robot, qe, ve, tau[0], (goal_time[0] - 0.002) / steps)
+    assert top_distance(qe, ve) >= 0.05
 
 
 def test_fast_children_get_shorter_substeps():

@@ -210,51 +210,56 @@ def _jbar(M, J, P, A_):
 # --- child simulation: numba, parallel over children -------------------------
 
 @numba.njit(cache=True, nogil=True)
-def _accel(q, dq, tau, inertia, beta, ggamma, out, th, om, Mth, rhs):
+def _accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
     """q'' of one state into ``out`` (closed form above, Cholesky solve)."""
-    # th and om hold sin and cos of the absolute angles; the differences'
-    # sin and cos follow by the angle-difference identities (2n trig calls
-    # instead of 2n^2).
+    # sin and cos of the absolute angles only; the differences' follow by
+    # the angle-difference identities (2n trig calls instead of 2n^2). ``out``
+    # holds the squared absolute rates until the solution is written.
     n = q.shape[0]
-    acc_t = 0.0
+    a = 0.0
+    rate = 0.0
     for i in range(n):
-        acc_t += q[i]
-        th[i] = np.sin(acc_t)
-        om[i] = np.cos(acc_t)
+        a += q[i]
+        rate += dq[i]
+        sn[i] = np.sin(a)
+        cs[i] = np.cos(a)
+        out[i] = rate * rate
     for i in range(n):
-        tau_next = tau[i + 1] if i + 1 < n else 0.0
-        r = tau[i] - tau_next - ggamma[i] * th[i]
-        w_j = 0.0
+        r = tau[i] - ggamma[i] * sn[i]
+        if i + 1 < n:
+            r -= tau[i + 1]
+        si = sn[i]
+        ci = cs[i]
         for j in range(n):
-            w_j += dq[j]
-            sin_d = th[i] * om[j] - om[i] * th[j]
-            cos_d = om[i] * om[j] + th[i] * th[j]
-            r -= beta[i, j] * sin_d * w_j * w_j
-            Mth[i, j] = beta[i, j] * cos_d
-        Mth[i, i] += inertia[i]
+            if j != i:
+                r -= beta[i, j] * (si * cs[j] - ci * sn[j]) * out[j]
         rhs[i] = r
+        for j in range(i):   # M_theta is symmetric: its lower triangle
+            L[i, j] = beta[i, j] * (ci * cs[j] + si * sn[j])
+        L[i, i] = beta[i, i] + inertia[i]
     # Cholesky factorization in place (lower triangle) and solve
     for j in range(n):
-        s = Mth[j, j]
+        s = L[j, j]
         for k in range(j):
-            s -= Mth[j, k] * Mth[j, k]
+            s -= L[j, k] * L[j, k]
         s = np.sqrt(s)
-        Mth[j, j] = s
+        L[j, j] = s
+        inv = 1.0 / s
         for i in range(j + 1, n):
-            t = Mth[i, j]
+            t = L[i, j]
             for k in range(j):
-                t -= Mth[i, k] * Mth[j, k]
-            Mth[i, j] = t / s
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t * inv
     for i in range(n):
         t = rhs[i]
         for k in range(i):
-            t -= Mth[i, k] * rhs[k]
-        rhs[i] = t / Mth[i, i]
+            t -= L[i, k] * rhs[k]
+        rhs[i] = t / L[i, i]
     for i in range(n - 1, -1, -1):
         t = rhs[i]
         for k in range(i + 1, n):
-            t -= Mth[k, i] * rhs[k]
-        rhs[i] = t / Mth[i, i]
+            t -= L[k, i] * rhs[k]
+        rhs[i] = t / L[i, i]
     prev = 0.0
     for i in range(n):
         out[i] = rhs[i] - prev
@@ -372,6 +377,211 @@ def _simulate_children(q, dq, tau, duration, base, angle_step, inertia, beta,
                                False, dummy, dummy)
 
 
+
+@numba.njit(cache=True, nogil=True)
+def _com_top_distance(q, w):
+    """pi - |theta_com| (rad) of the chain point sum_i w_i (sin, cos)."""
+    th = 0.0
+    s = 0.0
+    d = 0.0
+    for i in range(q.shape[0]):
+        th += q[i]
+        s += w[i] * np.sin(th)
+        d += w[i] * np.cos(th)
+    return np.pi - abs(np.arctan2(s, d))
+
+
+@numba.njit(cache=True, nogil=True)
+def _within(q, dq, lower, upper, max_speed):
+    for i in range(q.shape[0]):
+        if not (lower[i] <= q[i] <= upper[i]) or not (
+                abs(dq[i]) <= max_speed):
+            return False  # also catches NaN
+    return True
+
+
+# Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, "Solving ODEs I",
+# dopri5): a_ij, the 5th-order weights (= the last row: FSAL), the error
+# weights b - b_hat, and the 4th-order dense output d_i.
+A21 = 1 / 5
+A31, A32 = 3 / 40, 9 / 40
+A41, A42, A43 = 44 / 45, -56 / 15, 32 / 9
+A51, A52, A53, A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+A61, A62, A63, A64, A65 = (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176,
+                           -5103 / 18656)
+A71, A73, A74, A75, A76 = (35 / 384, 500 / 1113, 125 / 192, -2187 / 6784,
+                           11 / 84)
+E1, E3, E4, E5, E6, E7 = (71 / 57600, -71 / 16695, 71 / 1920,
+                          -17253 / 339200, 22 / 525, -1 / 40)
+D1, D3, D4, D5, D6, D7 = (-12715105075 / 11282082432,
+                          87487479700 / 32700410799,
+                          -10690763975 / 1880347072,
+                          701980252875 / 199316789632,
+                          -1453857185 / 822651844, 69997945 / 29380423)
+
+
+@numba.njit(cache=True, nogil=True)
+def _dopri_child(q, dq, tau, duration, max_step, tolerance, inertia, beta,
+                 ggamma, lower, upper, max_speed, w, goal, goal_dt,
+                 out_goal_time):
+    """Integrate one child in place with error-controlled Dormand-Prince
+    5(4): each accepted step's local error estimate is at most ``tolerance``
+    (rad and rad/s, absolute, max norm), steps at most ``max_step`` s.
+    Constraints are checked at every accepted step. Where the COM comes
+    near the top during a step, the goal is tested on the dense output every
+    ``goal_dt`` s, and integration stops at the first time it is met (the
+    time goes to ``out_goal_time[0]``). Returns (status, accepted steps):
+    status -1 if a constraint was violated, 1 at the goal, 0 otherwise."""
+    n = q.shape[0]
+    sn = np.empty(n)
+    cs = np.empty(n)
+    L = np.empty((n, n))
+    rhs = np.empty(n)
+    # stage velocities v_i and accelerations a_i (d/dt of q and q')
+    v1, v2, v3, v4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    v5, v6, v7 = np.empty(n), np.empty(n), np.empty(n)
+    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    a5, a6, a7 = np.empty(n), np.empty(n), np.empty(n)
+    qs = np.empty(n)
+    x = np.empty(n)        # q at the step start; dq holds q' there
+    for i in range(n):
+        x[i] = q[i]
+        v1[i] = dq[i]
+    _accel(x, v1, tau, inertia, beta, ggamma, a1, sn, cs, L, rhs)
+    # first step: no joint should turn much more than 0.1 rad
+    speed = 1e-9
+    for i in range(n):
+        speed = max(speed, abs(v1[i]) + abs(a1[i]) * max_step)
+    h = min(max_step, duration, 0.1 / speed)
+    t = 0.0
+    accepted = 0
+    near = goal[0] + 0.5   # rad from the top: scan the step for the goal
+    top0 = _com_top_distance(x, w) if goal[4] != 0.0 else np.pi
+    while t < duration * (1.0 - 1e-12):
+        h = min(h, duration - t)
+        for i in range(n):
+            qs[i] = x[i] + h * A21 * v1[i]
+            v2[i] = v1[i] + h * A21 * a1[i]
+        _accel(qs, v2, tau, inertia, beta, ggamma, a2, sn, cs, L, rhs)
+        for i in range(n):
+            qs[i] = x[i] + h * (A31 * v1[i] + A32 * v2[i])
+            v3[i] = v1[i] + h * (A31 * a1[i] + A32 * a2[i])
+        _accel(qs, v3, tau, inertia, beta, ggamma, a3, sn, cs, L, rhs)
+        for i in range(n):
+            qs[i] = x[i] + h * (A41 * v1[i] + A42 * v2[i] + A43 * v3[i])
+            v4[i] = v1[i] + h * (A41 * a1[i] + A42 * a2[i] + A43 * a3[i])
+        _accel(qs, v4, tau, inertia, beta, ggamma, a4, sn, cs, L, rhs)
+        for i in range(n):
+            qs[i] = x[i] + h * (A51 * v1[i] + A52 * v2[i] + A53 * v3[i]
+                                + A54 * v4[i])
+            v5[i] = v1[i] + h * (A51 * a1[i] + A52 * a2[i] + A53 * a3[i]
+                                 + A54 * a4[i])
+        _accel(qs, v5, tau, inertia, beta, ggamma, a5, sn, cs, L, rhs)
+        for i in range(n):
+            qs[i] = x[i] + h * (A61 * v1[i] + A62 * v2[i] + A63 * v3[i]
+                                + A64 * v4[i] + A65 * v5[i])
+            v6[i] = v1[i] + h * (A61 * a1[i] + A62 * a2[i] + A63 * a3[i]
+                                 + A64 * a4[i] + A65 * a5[i])
+        _accel(qs, v6, tau, inertia, beta, ggamma, a6, sn, cs, L, rhs)
+        for i in range(n):   # the 5th-order solution
+            qs[i] = x[i] + h * (A71 * v1[i] + A73 * v3[i] + A74 * v4[i]
+                                + A75 * v5[i] + A76 * v6[i])
+            v7[i] = v1[i] + h * (A71 * a1[i] + A73 * a3[i] + A74 * a4[i]
+                                 + A75 * a5[i] + A76 * a6[i])
+        # FSAL: the derivative there starts the next step; sn and cs are
+        # then the sin and cos of its absolute angles
+        _accel(qs, v7, tau, inertia, beta, ggamma, a7, sn, cs, L, rhs)
+        err = 0.0
+        for i in range(n):
+            eq = abs(h * (E1 * v1[i] + E3 * v3[i] + E4 * v4[i] + E5 * v5[i]
+                          + E6 * v6[i] + E7 * v7[i]))
+            ev = abs(h * (E1 * a1[i] + E3 * a3[i] + E4 * a4[i] + E5 * a5[i]
+                          + E6 * a6[i] + E7 * a7[i]))
+            e = max(eq, ev)
+            if not e <= err:
+                err = e if e == e else np.inf   # NaN: reject
+        if err > tolerance:
+            # rejected: shrink by the 5th-root rule (safety 0.9, >= x0.2)
+            h *= max(0.2, 0.9 * (tolerance / err) ** 0.2) if err < np.inf \
+                else 0.2
+            if h < 1e-9:
+                return -1, accepted
+            continue
+        accepted += 1
+        if not _within(qs, v7, lower, upper, max_speed):
+            return -1, accepted
+        if goal[4] != 0.0:
+            s_w = 0.0
+            c_w = 0.0
+            for i in range(n):
+                s_w += w[i] * sn[i]
+                c_w += w[i] * cs[i]
+            top1 = np.pi - abs(np.arctan2(s_w, c_w))
+            if min(top0, top1) < near:
+                samples = max(1, int(np.ceil(h / goal_dt - 1e-9)))
+                for j in range(1, samples + 1):
+                    u = j / samples
+                    _dense(x, v1, qs, v7, h, u, v1, v3, v4, v5, v6, v7,
+                           a1, a3, a4, a5, a6, a7, rhs, L[0])
+                    if _at_goal(rhs, L[0], w, goal):
+                        for i in range(n):
+                            q[i] = rhs[i]
+                            dq[i] = L[0, i]
+                        out_goal_time[0] = t + u * h
+                        return 1, accepted
+            top0 = top1
+        t += h
+        for i in range(n):
+            x[i] = qs[i]
+            v1[i] = v7[i]
+            a1[i] = a7[i]
+        h *= min(5.0, max(0.2, 0.9 * (tolerance / max(err, 1e-300)) ** 0.2))
+        h = min(h, max_step)
+    for i in range(n):
+        q[i] = x[i]
+        dq[i] = v1[i]
+    return 0, accepted
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense(q0, dq0, q1, dq1, h, u, v1, v3, v4, v5, v6, v7, a1, a3, a4, a5,
+           a6, a7, out_q, out_dq):
+    """Dormand-Prince 4th-order dense output at t0 + u h (Hairer's contd5):
+    y0 + u (r1 + (1 - u) (r2 + u (r3 + (1 - u) r4)))."""
+    for i in range(q0.shape[0]):
+        for part in range(2):
+            if part == 0:
+                y0, y1, k1, k7 = q0[i], q1[i], v1[i], v7[i]
+                dd = (D1 * v1[i] + D3 * v3[i] + D4 * v4[i] + D5 * v5[i]
+                      + D6 * v6[i] + D7 * v7[i])
+            else:
+                y0, y1, k1, k7 = dq0[i], dq1[i], a1[i], a7[i]
+                dd = (D1 * a1[i] + D3 * a3[i] + D4 * a4[i] + D5 * a5[i]
+                      + D6 * a6[i] + D7 * a7[i])
+            r1 = y1 - y0
+            r2 = h * k1 - r1
+            r3 = r1 - h * k7 - r2
+            r4 = h * dd
+            y = y0 + u * (r1 + (1.0 - u) * (r2 + u * (r3 + (1.0 - u) * r4)))
+            if part == 0:
+                out_q[i] = y
+            else:
+                out_dq[i] = y
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _dopri_children(q, dq, tau, duration, max_step, tolerance, inertia, beta,
+                    ggamma, lower, upper, max_speed, w, goal, goal_dt, status,
+                    counts, goal_time):
+    for c in numba.prange(q.shape[0]):
+        st, cnt = _dopri_child(q[c], dq[c], tau[c], duration, max_step,
+                               tolerance, inertia, beta, ggamma, lower, upper,
+                               max_speed, w, goal, goal_dt,
+                               goal_time[c:c + 1])
+        status[c] = st
+        counts[c] = cnt
+
+
 NO_GOAL = np.zeros(5)
 
 
@@ -383,18 +593,27 @@ def goal_vector(theta_tolerance, r_min, straight_tolerance=np.inf,
 
 
 def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
-                   substep: float, angle_step: float = np.inf, lower=None,
-                   upper=None, max_speed: float = np.inf, goal=NO_GOAL):
-    """RK4 with tau (C, n) held for ``duration`` s in substeps of at most
-    ``substep`` s, and shorter where a joint would turn more than
-    ``angle_step`` rad per substep. Returns (q, dq, ok, steps, counts):
-    ok is False where a state left [lower, upper] (rad, per joint; default:
-    the joint limits), a joint turned faster than ``max_speed`` (rad/s) at a
-    substep, or went non-finite; counts[c] is child c's number of substeps
-    (each duration / counts[c] s); steps[c] > 0 where child c met ``goal``
-    (a :func:`goal_vector`) after that many substeps, and stopped there.
+                   substep: float, integrator: str = 'rk4',
+                   tolerance: float = 1e-5, angle_step: float = np.inf,
+                   lower=None, upper=None, max_speed: float = np.inf,
+                   goal=NO_GOAL, goal_dt: float = 0.005):
+    """Integrate children (C,) with tau (C, n) held for ``duration`` s.
+
+    integrator='rk4': classical RK4 in substeps of at most ``substep`` s, and
+    shorter where a joint would turn more than ``angle_step`` rad per
+    substep; constraints and the goal are tested at every substep.
+    integrator='dopri5': Dormand-Prince 5(4) with each step's local error
+    estimate below ``tolerance`` (rad, rad/s) and steps of at most
+    ``substep`` s; constraints tested at every step, the goal on the dense
+    output every ``goal_dt`` s wherever the COM comes near the top.
+
+    Returns (q, dq, ok, goal_time, counts): ok is False where a state left
+    [lower, upper] (rad, per joint; default: the joint limits), a joint
+    turned faster than ``max_speed`` (rad/s), or went non-finite;
+    goal_time[c] > 0 (s from the start) where child c met ``goal`` (a
+    :func:`goal_vector`) and stopped there; counts[c] is child c's number of
+    (accepted) integration steps.
     """
-    base = max(1, int(np.ceil(duration / substep - 1e-9)))
     q = np.array(q, dtype=float, order='C', copy=True)
     dq = np.array(dq, dtype=float, order='C', copy=True)
     tau = np.ascontiguousarray(tau, dtype=float)
@@ -402,28 +621,53 @@ def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
     upper = p.position_limits if upper is None else np.asarray(upper, float)
     status = np.empty(q.shape[0], dtype=np.int64)
     counts = np.empty(q.shape[0], dtype=np.int64)
+    goal = np.asarray(goal, dtype=float)
+    if integrator == 'dopri5':
+        goal_time = np.zeros(q.shape[0])
+        _dopri_children(q, dq, tau, float(duration), float(substep),
+                        float(tolerance), p.inertia, p.beta,
+                        p.gravity * p.gamma, lower, upper, float(max_speed),
+                        p.com_weights, goal, float(goal_dt), status, counts,
+                        goal_time)
+        return q, dq, status >= 0, goal_time, counts
+    if integrator != 'rk4':
+        raise ValueError(f"integrator: must be 'rk4' or 'dopri5', got "
+                         f"{integrator!r}")
+    base = max(1, int(np.ceil(duration / substep - 1e-9)))
     _simulate_children(q, dq, tau, float(duration), base, float(angle_step),
                        p.inertia, p.beta, p.gravity * p.gamma, lower, upper,
-                       float(max_speed), p.com_weights,
-                       np.asarray(goal, dtype=float), status, counts)
-    return q, dq, status >= 0, np.maximum(status, 0), counts
+                       float(max_speed), p.com_weights, goal, status, counts)
+    goal_time = np.maximum(status, 0) * (duration / counts)
+    return q, dq, status >= 0, goal_time, counts
 
 
 def simulate_dense(p: ChainParams, q0, dq0, tau, *, duration: float,
-                   substeps: int):
-    """One segment of ``substeps`` RK4 steps, every one recorded: (k+1, n)
-    q and dq, from q0."""
-    substeps = int(substeps)
-    dt = duration / substeps
+                   substeps: int, refine: int = 1):
+    """One segment of ``substeps`` x ``refine`` RK4 steps, every
+    ``refine``-th recorded: (substeps+1, n) q and dq, from q0."""
+    substeps, refine = int(substeps), max(1, int(refine))
+    dt = duration / (substeps * refine)
     q = np.array(q0, dtype=float)
     dq = np.array(dq0, dtype=float)
-    rec_q = np.empty((substeps, p.n))
-    rec_dq = np.empty((substeps, p.n))
+    rec_q = np.empty((substeps * refine, p.n))
+    rec_dq = np.empty((substeps * refine, p.n))
     inf = np.full(p.n, np.inf)
-    _rk4_child(q, dq, np.ascontiguousarray(tau, dtype=float), dt, substeps,
-               p.inertia, p.beta, p.gravity * p.gamma, -inf, inf, np.inf,
-               p.com_weights, NO_GOAL, True, rec_q, rec_dq)
-    return (np.vstack([q0, rec_q]), np.vstack([dq0, rec_dq]))
+    _rk4_child(q, dq, np.ascontiguousarray(tau, dtype=float), dt,
+               substeps * refine, p.inertia, p.beta, p.gravity * p.gamma,
+               -inf, inf, np.inf, p.com_weights, NO_GOAL, True, rec_q, rec_dq)
+    return (np.vstack([q0, rec_q[refine - 1::refine]]),
+            np.vstack([dq0, rec_dq[refine - 1::refine]]))
+
+
+def substep_count(p: ChainParams, q, dq, tau, *, duration: float,
+                  substep: float, angle_step: float) -> int:
+    """RK4 substeps for one segment: at least duration / substep, and enough
+    that no joint is expected to turn more than ``angle_step`` rad in one."""
+    base = max(1, int(np.ceil(duration / substep - 1e-9)))
+    return int(_substep_count(np.asarray(q, float), np.asarray(dq, float),
+                              np.ascontiguousarray(tau, dtype=float),
+                              float(duration), base, float(angle_step),
+                              p.inertia, p.beta, p.gravity * p.gamma))
 
 
 @numba.njit(cache=True, nogil=True)

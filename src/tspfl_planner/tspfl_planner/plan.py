@@ -2,9 +2,12 @@
 
 The search keeps only the knots (one per action, every dT). A controller
 tracks between them, so each segment is re-integrated from its knot with the
-same kernel and held torque, recording every substep; y, y', y'' follow from
-the state (y'' = J q'' + J' q', with q'' from the dynamics, not the commanded
-v, which differs where the torque is held or the pseudo-inverse damped).
+held torque by RK4 at ``REFINE`` steps per sample, sampled every
+``SAMPLE_PERIOD`` s or more often where a joint turns fast; the segment's
+last sample is its knot (the two differ by the search's integration error,
+which the segment check bounds). y, y', y'' follow from the state (y'' =
+J q'' + J' q', with q'' from the dynamics, not the commanded v, which
+differs where the torque is held or the pseudo-inverse damped).
 """
 
 from __future__ import annotations
@@ -20,9 +23,14 @@ from tspfl_planner.search import (PLANNING_TASKS, TASK_COORD_NAMES,
                                   SearchResult)
 
 
+SAMPLE_PERIOD = 0.005   # s, longest time between two samples of a plan
+SAMPLE_ANGLE = 0.25     # rad, most a joint turns between two samples
+REFINE = 4              # RK4 steps per sample
+
+
 @dataclass
 class Plan:
-    """A search result made dense: ``trajectory`` samples every substep."""
+    """A search result made dense (see the module docstring)."""
     pattern: str
     joint_names: Tuple[str, ...]
     task: str                       # a key of PLANNING_TASKS
@@ -45,10 +53,14 @@ def densify(robot, result: SearchResult, params=None) -> Plan:
         [np.zeros(1)], [0]
     for i in range(result.tau.shape[0]):
         span = result.t[i + 1] - result.t[i]
+        k = kernels.substep_count(p, result.q[i], result.dq[i],
+                                  result.tau[i], duration=span,
+                                  substep=SAMPLE_PERIOD,
+                                  angle_step=SAMPLE_ANGLE)
         q_seg, dq_seg = kernels.simulate_dense(
             p, result.q[i], result.dq[i], result.tau[i], duration=span,
-            substeps=result.substeps[i])
-        k = q_seg.shape[0] - 1
+            substeps=k, refine=REFINE)
+        q_seg[-1], dq_seg[-1] = result.q[i + 1], result.dq[i + 1]
         qs.append(q_seg[1:])
         dqs.append(dq_seg[1:])
         taus.append(np.repeat(result.tau[i][None], k, 0))

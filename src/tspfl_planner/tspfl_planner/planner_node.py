@@ -47,9 +47,12 @@ SEARCH_DESCRIPTIONS = {
     'branching': 'K: leaves kept per depth B = K N^p when nodes_per_depth = 0',
     'nodes_per_depth': 'B, leaves kept per depth (0 = K N^p)',
     'step_duration': 's, dT: how long each action is held',
-    'substep': 's, longest RK4 step inside dT',
-    'substep_angle': 'rad a joint may turn in one RK4 step (shorter steps '
-                     'for fast joints)',
+    'integrator': "'dopri5' (Dormand-Prince 5(4), error-controlled) or "
+                  "'rk4' (fixed substeps)",
+    'tolerance': "rad and rad/s, dopri5's largest local error per step",
+    'substep': 's, longest integration step inside dT',
+    'substep_angle': 'rad a joint may turn in one RK4 step (rk4 only: '
+                     'shorter steps for fast joints)',
     'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
            "(Theorem 1, the paper's)",
     'action_grid': "'least_torque' (grid centred per node on its least-torque"
@@ -159,8 +162,10 @@ class PlannerNode(Node):
         """Compile the kernels now, not on the first request."""
         n = self.robot.n
         tau = np.zeros((1, n))
-        kernels.simulate_batch(self.chain, np.zeros((1, n)), np.zeros((1, n)),
-                               tau, duration=0.01, substep=0.01)
+        for integrator in ('dopri5', 'rk4'):
+            kernels.simulate_batch(self.chain, np.zeros((1, n)),
+                                   np.zeros((1, n)), tau, duration=0.01,
+                                   substep=0.01, integrator=integrator)
         kernels.simulate_dense(self.chain, np.zeros(n), np.zeros(n), tau[0],
                                duration=0.01, substeps=1)
         kernels.forward_dynamics_batch(self.chain, np.zeros((1, n)),

@@ -31,6 +31,10 @@ from tspfl_planner.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
                                  whirl_bounds, wrap)
 from tspfl_sim.model import Robot
 
+#: s of motion between goal tests along a step (the goal region is crossed
+#: in a few tens of ms at the speeds of a swing-up)
+GOAL_CHECK_PERIOD = 0.005
+
 #: task space name -> (chain point, polar coordinates)
 PLANNING_TASKS = {
     'com_polar': ('com', ('angle', 'radius')),
@@ -50,8 +54,10 @@ class SearchOptions:
     branching: float = 2.0              # K: B = K * N^p when nodes_per_depth=0
     nodes_per_depth: int = 0            # B, leaves kept per depth (0: K N^p)
     step_duration: float = 0.15         # dT, s, torque held per action
-    substep: float = 0.005              # s, longest RK4 step inside dT
-    substep_angle: float = 0.25         # rad a joint may turn per RK4 step
+    integrator: str = 'dopri5'          # 'dopri5' (error-controlled) | 'rk4'
+    tolerance: float = 3e-5             # rad, rad/s: dopri5's local error per step
+    substep: float = 0.03               # s, longest integration step inside dT
+    substep_angle: float = 0.25         # rad a joint may turn per step (rk4 only)
     law: str = 'min_torque'             # 'min_torque' (Thm 2) | 'min_norm' (Thm 1)
     action_grid: str = 'least_torque'   # 'least_torque' | 'feasible' | 'fixed'
     action_half_width: Tuple[float, ...] = (1.5, 1.0)   # rad/s^2, m/s^2
@@ -70,8 +76,8 @@ class SearchOptions:
     @classmethod
     def paper_literal(cls, **kw) -> 'SearchOptions':
         """The paper's settings as printed: fixed grid, minimum-norm law."""
-        base = dict(action_grid='fixed', law='min_norm', substep=0.01,
-                    substep_angle=float('inf'),
+        base = dict(action_grid='fixed', law='min_norm', integrator='rk4',
+                    substep=0.01, substep_angle=float('inf'),
                     action_half_width=(20.0, 10.0), torque_margin=0.0,
                     goal_headroom=0.0)
         base.update(kw)
@@ -96,6 +102,10 @@ class SearchOptions:
             bad('task', f'must be one of {sorted(PLANNING_TASKS)}')
         if self.law not in ('min_torque', 'min_norm'):
             bad('law', "must be 'min_torque' or 'min_norm'")
+        if self.integrator not in ('dopri5', 'rk4'):
+            bad('integrator', "must be 'dopri5' or 'rk4'")
+        if not (np.isfinite(self.tolerance) and 0 < self.tolerance <= 0.1):
+            bad('tolerance', 'must be in (0, 0.1] (rad, rad/s)')
         if self.action_grid not in ('least_torque', 'feasible', 'fixed'):
             bad('action_grid', "must be 'least_torque', 'feasible' or 'fixed'")
         if not 1 <= self.actions_per_dim <= 101:
@@ -170,15 +180,14 @@ class SearchResult:
     Knots: ``t`` (k+1,), ``q``, ``dq`` (k+1, n); ``tau`` (k, n) the torque
     held over each segment (0 on passive joints); ``v`` (k, p) the commanded
     task accelerations. Every segment lasts ``step_duration`` but the last
-    one of a plan that reached the goal, which ends at the substep where the
-    goal was met. ``level`` is the goal level of the last knot.
+    one of a plan that reached the goal, which ends where the goal was met. ``level`` is the goal level of the last knot.
     """
     found: bool
     level: int
     message: str
     stop_reason: str   # goal | depth_limit | no_children | timeout | cancelled
     t: np.ndarray
-    substeps: np.ndarray          # (k,) RK4 substeps the search used per segment
+    substeps: np.ndarray          # (k,) integration steps the search took per segment
     q: np.ndarray
     dq: np.ndarray
     tau: np.ndarray
@@ -275,7 +284,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     aim = replace(g, theta_tolerance=g.theta_tolerance * (1 - opts.goal_headroom),
                   radius_fraction=g.radius_fraction + (1 - g.radius_fraction)
                   * opts.goal_headroom / 2)
-    # the goal is tested at every substep in the kernel (a chain passes
+    # the goal is tested along each step in the kernel (a chain passes
     # through the goal region between knots far more often than at one)
     goal_test = kernels.goal_vector(
         aim.theta_tolerance, aim.radius_fraction * r_straight,
@@ -321,24 +330,27 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         stats.children_simulated += parent.size
         tau = np.zeros((parent.size, n))
         tau[:, p.actuated] = tau_a[parent, action]
-        q_new, dq_new, ok, steps, counts = kernels.simulate_batch(
+        q_new, dq_new, ok, goal_time, counts = kernels.simulate_batch(
             p, q[parent], dq[parent], tau, duration=opts.step_duration,
-            substep=opts.substep, angle_step=opts.substep_angle, lower=lower,
-            upper=upper, max_speed=opts.max_joint_speed or np.inf,
-            goal=goal_test)
+            substep=opts.substep, integrator=opts.integrator,
+            tolerance=opts.tolerance, angle_step=opts.substep_angle,
+            lower=lower, upper=upper,
+            max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
+            goal_dt=GOAL_CHECK_PERIOD)
         keep = np.nonzero(ok)[0]
         if keep.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
             reason = 'no_children'
             break
         parent, action, tau = parent[keep], action[keep], tau[keep]
-        q_new, dq_new, steps = q_new[keep], dq_new[keep], steps[keep]
+        q_new, dq_new = q_new[keep], dq_new[keep]
+        goal_time = goal_time[keep]
         counts = counts[keep]
         v_new = v[parent, action]
         wind_new = np.maximum(winding[parent], np.abs(q_new))
         y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
                                                ('angle', 'radius'))
-        hit = steps > 0
+        hit = goal_time > 0
         levels = np.zeros(hit.size, dtype=int)
         levels[hit] = goal_levels(aim, y[hit, 0], y[hit, 1], r_straight,
                                   q_new[hit], dq_new[hit], wind_new[hit])
@@ -350,8 +362,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             pick = reached[order[0]]
             tree.append((parent[[pick]], tau[[pick]], v_new[[pick]],
                          q_new[[pick]], dq_new[[pick]], wind_new[[pick]],
-                         steps[[pick]] * opts.step_duration / counts[[pick]],
-                         steps[[pick]]))
+                         goal_time[[pick]], counts[[pick]]))
             stats.nodes_per_depth.append(1)
             best = 0
             message = (f'reached goal level {int(levels[pick])} '
