@@ -48,7 +48,6 @@ import time
 from typing import Optional
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -153,10 +152,6 @@ def ns_of(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def stamp_of(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 class ActivePlan:
     def __init__(self, tracked, start_ns: Optional[int]):
         self.tracked = tracked
@@ -215,6 +210,7 @@ class ControllerNode(Node):
         self.act_names = [self.names[i] for i in self.A]
         self.index = None                   # incoming joint order -> ours
         self.index_names = None
+        self.identity = False               # incoming order is ours
         self.plan: Optional[ActivePlan] = None
         self.last_plan_msg = None
         self.seen_plans = set()
@@ -259,8 +255,25 @@ class ControllerNode(Node):
         self.create_service(Trigger, '~/stop', self.on_stop)
         self.create_timer(0.05, self.on_watchdog,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # messages built once and refilled per cycle (rclpy copies a message
+        # into its own buffer on publish, so reusing one is safe)
         self.cmd_msg = JointState()
         self.cmd_msg.name = self.act_names
+        self.cmd_stamp = self.cmd_msg.header.stamp
+        self.state_msg = ControllerState()
+        self.state_msg.joint_names = self.names
+        self.state_msg.rank_threshold = float(self.gains.rank_threshold)
+        self.state_stamp_msg = self.state_msg.header.stamp
+        self.state_plan = None              # plan whose names are in state_msg
+        self.state_period_ns = int(p['state_period'] * 1e9)
+        self.target_period_ns = int(p['target_period'] * 1e9)
+        self.target_msg = PointStamped()
+        self.target_msg.header.frame_id = 'base_link'
+        # the actuated joints as a slice when they are the last ones (the
+        # usual P..PA..A pattern): a view instead of a gather per cycle
+        m = self.robot.passive.size
+        self.act_slice = (slice(m, None) if self.robot.passive_leading
+                          else self.A)
         self.get_logger().info(
             f'controller for {self.robot.pattern}: waiting for a plan on '
             f'/plan (gains kp={self.gains.kp}, kd={self.gains.kd}, '
@@ -270,17 +283,21 @@ class ControllerNode(Node):
     # -- input ----------------------------------------------------------------
     def parse_state(self, msg: JointState):
         """(q, dq) in our joint order, or raises ValueError saying why."""
-        names = list(msg.name)
+        names = msg.name
         if names != self.index_names:
             missing = [n for n in self.names if n not in names]
             if missing:
                 raise ValueError(f'joint_states lacks joint(s) {missing}')
             self.index = np.array([names.index(n) for n in self.names])
-            self.index_names = names
+            self.index_names = list(names)
+            self.identity = bool(np.array_equal(self.index,
+                                                np.arange(len(names))))
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
             raise ValueError(f'joint_states has {len(names)} names, '
                              f'{len(msg.position)} positions and '
                              f'{len(msg.velocity)} velocities')
+        if self.identity:                   # the simulator's own order
+            return np.array(msg.position), np.array(msg.velocity)
         q = np.asarray(msg.position)[self.index]
         dq = np.asarray(msg.velocity)[self.index]
         return q, dq
@@ -453,8 +470,9 @@ class ControllerNode(Node):
 
     def publish_command(self, stamp: int) -> None:
         m = self.cmd_msg
-        m.header.stamp = stamp_of(stamp)
-        m.effort = self.command[self.A].tolist()
+        st = self.cmd_stamp
+        st.sec, st.nanosec = divmod(stamp, 1_000_000_000)
+        m.effort = self.command[self.act_slice].tolist()
         self.cmd_pub.publish(m)
         self.answered_ns = max(self.answered_ns, stamp)
 
@@ -465,14 +483,14 @@ class ControllerNode(Node):
         if stamp < self.next_state_ns and self.mode == self.state_mode \
                 and stamp != self.state_stamp:
             return
-        self.next_state_ns = stamp + int(self.params['state_period'] * 1e9)
+        self.next_state_ns = stamp + self.state_period_ns
         self.state_mode = self.mode
         self.state_stamp = stamp
-        s = ControllerState()
-        s.header.stamp = stamp_of(stamp)
+        s = self.state_msg                  # built once: every field set here
+        st = self.state_stamp_msg
+        st.sec, st.nanosec = divmod(stamp, 1_000_000_000)
         s.mode = self.mode
         s.status = self.status
-        s.joint_names = self.names
         s.replan_count = self.replans
         s.replan_attempts = self.monitor.attempts
         s.replan_pending = self.pending is not None
@@ -482,12 +500,14 @@ class ControllerNode(Node):
         n = self.robot.n
         s.effort = self.command.tolist()
         plan, out, ref = self.plan, self.out, self.ref
-        if plan is not None:
-            s.task_coordinate_names = list(plan.tracked.coordinate_names)
-            s.task_coordinate_units = list(plan.tracked.coordinate_units)
-            t_ns = max(int(round(t_plan * 1e9)), 0)
-            s.plan_time = Duration(sec=t_ns // 1_000_000_000,
-                                   nanosec=t_ns % 1_000_000_000)
+        if plan is not self.state_plan:
+            self.state_plan = plan
+            s.task_coordinate_names = (list(plan.tracked.coordinate_names)
+                                       if plan is not None else [])
+            s.task_coordinate_units = (list(plan.tracked.coordinate_units)
+                                       if plan is not None else [])
+        t_ns = max(int(round(t_plan * 1e9)), 0) if plan is not None else 0
+        s.plan_time.sec, s.plan_time.nanosec = divmod(t_ns, 1_000_000_000)
         if out is not None and ref is not None:
             s.y_desired = ref.y.tolist()
             s.y_desired_dot = ref.dy.tolist()
@@ -501,26 +521,29 @@ class ControllerNode(Node):
             s.saturated = out.saturated.tolist()
             s.rank_margin = float(out.sigma_min)
         else:
+            s.y_desired = s.y_desired_dot = s.y_desired_ddot = []
+            s.y = s.y_dot = s.y_error = s.y_dot_error = s.v = []
             s.effort_requested = [0.0] * n
             s.saturated = [False] * n
-        s.rank_threshold = float(self.gains.rank_threshold)
+            s.rank_margin = 0.0
         self.state_pub.publish(s)
 
     # -- re-planning and the target -------------------------------------------
     def supervise(self, stamp, q, dq, out) -> None:
         plan = self.plan
-        if self.params['target_period'] > 0 and stamp >= self.next_target_ns:
-            self.next_target_ns = stamp + int(self.params['target_period'] * 1e9)
+        if self.target_period_ns > 0 and stamp >= self.next_target_ns:
+            self.next_target_ns = stamp + self.target_period_ns
             r_now = (float(plan.radius_task.compute(self.robot, q, dq).y[0])
                      if plan.radius_task is not None else 0.0)
             pt = target_point(plan.task, self.ref.y, r_now)
             if pt is not None:
-                m = PointStamped()
-                m.header.stamp = stamp_of(stamp)
-                m.header.frame_id = 'base_link'
+                m = self.target_msg
+                m.header.stamp.sec, m.header.stamp.nanosec = divmod(
+                    stamp, 1_000_000_000)
                 m.point.x, m.point.y, m.point.z = pt
                 self.target_pub.publish(m)
-        if self.pending is not None:
+        # (re-planning off: the monitor would only keep its history)
+        if self.pending is not None or not self.replan_settings.enabled:
             return
         reason = self.monitor.update(stamp * 1e-9, out.error,
                                      bool(np.any(out.saturated)))

@@ -219,9 +219,13 @@ class SimNode(Node):
                 p['publish_period'] / p['realtime.real_time_factor'],
                 self.on_realtime_tick, clock=steady)
 
+        # messages built once and refilled (rclpy copies on publish)
         self.js = JointState()
         self.js.name = self.names
+        self.js_stamp = self.js.header.stamp
         self.clock_msg = ClockMsg()
+        self.clock_period_ns = int(p['clock_period'] * 1e9)
+        self.marker_period_ns = int(p['marker_period'] * 1e9)
         self.description_pub.publish(String(data=to_urdf(self.robot.spec)))
         self.get_logger().info(
             f'simulating {self.robot.pattern} ({p["mode"]}, physics step '
@@ -236,23 +240,22 @@ class SimNode(Node):
         of lockstep: kept first and short), then markers. ``t0``: when the
         period's work began (thread CPU time), for the timing on /sim/status."""
         sim = self.sim
-        stamp = stamp_of(sim.time_ns)
+        now_ns = sim.time_ns
         js = self.js
-        js.header.stamp = stamp
+        stamp = self.js_stamp               # the message's own, refilled
+        stamp.sec, stamp.nanosec = divmod(now_ns, 1_000_000_000)
         js.position = sim.q.tolist()
         js.velocity = sim.dq.tolist()
         js.effort = sim.tau.tolist()
         self.js_pub.publish(js)
-        if sim.time_ns >= self.next_clock_ns:
-            self.next_clock_ns = sim.time_ns + int(
-                self.params['clock_period'] * 1e9)
+        if now_ns >= self.next_clock_ns:
+            self.next_clock_ns = now_ns + self.clock_period_ns
             self.clock_msg.clock = stamp
             self.clock_pub.publish(self.clock_msg)
         t1 = time.thread_time()
         self.last_publish_wall = time.monotonic()
-        if self.params['marker_period'] > 0 and sim.time_ns >= self.next_marker_ns:
-            self.next_marker_ns = sim.time_ns + int(
-                self.params['marker_period'] * 1e9)
+        if self.marker_period_ns > 0 and now_ns >= self.next_marker_ns:
+            self.next_marker_ns = now_ns + self.marker_period_ns
             self.publish_markers(stamp)
         if t0 is not None:
             self.timing[0] += 1
