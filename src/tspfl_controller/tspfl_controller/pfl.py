@@ -280,10 +280,15 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
         if ddq2_ref is None:
             raise ValueError("ddq2_ref: needed for null_space='reference'")
         ref = np.asarray(ddq2_ref, dtype=float)
-        if ref.shape != (l,) or not np.all(np.isfinite(ref)):
+        # (finite-sum test first, as in check_state: this runs on every
+        # control cycle)
+        if ref.shape != (l,) or (not math.isfinite(sum(ref.tolist()))
+                                 and not np.isfinite(ref).all()):
             raise ValueError(f'ddq2_ref: need {l} finite values, got {ref}')
-        # (11): + alpha (I - Jbar^+ Jbar) ddq2_ref
-        c = c + alpha * (ref - Q @ (Jbar @ ref))
+        # (11): + alpha (I - Jbar^+ Jbar) ddq2_ref (x * 1.0 is x, bit for
+        # bit: the product is skipped for the usual alpha = 1)
+        null = ref - Q @ (Jbar @ ref)
+        c = c + (null if alpha == 1.0 else alpha * null)
     # (6) into (2): tau = Mbar q2'' + bbar
     G = Mbar.dot(Q)
     g = Mbar.dot(c) + bbar

@@ -32,9 +32,8 @@ from typing import Sequence, Union
 import numpy as np
 import pinocchio as pin
 
-from tspfl_controller.pfl import (apply_torque_limits, pd_task_acceleration,
-                                  pfl_map)
-from tspfl_controller.task_space import TaskSpace, task_error
+from tspfl_controller.pfl import pfl_map
+from tspfl_controller.task_space import TaskSpace, frozen_instance
 from tspfl_sim.model import Robot
 
 Gain = Union[float, Sequence[float]]
@@ -142,32 +141,87 @@ def _null_space_torque(robot: Robot, q, law, dr) -> np.ndarray:
     return Mbar @ (dr - law.Q @ (law.Jbar @ dr))
 
 
+def _error_and_v(task: TaskSpace, ref: Reference, y, dy, kp, kd):
+    """(y_d - y with angle errors wrapped, v = y_d'' + Kd (y_d' - y') +
+    Kp (y_d - y)): task_error and pd_task_acceleration with the error
+    computed once (the same operations, so the same bits)."""
+    err = ref.y - y
+    periodic = _periodic_mask(task)
+    if periodic.size == err.size:
+        err = np.where(periodic, np.pi - np.mod(np.pi - err, 2.0 * np.pi),
+                       err)
+    return err, ref.ddy + kd * (ref.dy - dy) + kp * err
+
+
+_PERIODIC = {}
+
+
+def _periodic_mask(task: TaskSpace) -> np.ndarray:
+    """np.array(task.periodic, dtype=bool), cached per value (read-only)."""
+    key = tuple(task.periodic)
+    mask = _PERIODIC.get(key)
+    if mask is None:
+        mask = np.array(key, dtype=bool)
+        mask.flags.writeable = False
+        if len(_PERIODIC) < 64:
+            _PERIODIC[key] = mask
+    return mask
+
+
 def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
                      gains: TrackingGains = TrackingGains(), *,
                      clip: bool = True) -> TrackingOutput:
+    # (this runs every control cycle: the actuated joints as a slice when
+    # they are the last ones, one error for v and the output, and the same
+    # floating-point operations as the plain form, so the same bits)
     A = robot.actuated
-    ddq2_ref = (ref.ddq[A] + gains.kd_joint * (ref.dq[A] - dq[A])
-                + gains.kp_joint * (ref.q[A] - q[A]))
+    act = slice(robot.passive.size, None) if robot.passive_leading else A
+    q_ref, dq_ref, ddq_ref = ref.q[act], ref.dq[act], ref.ddq[act]
+    ddq2_ref = (ddq_ref + gains.kd_joint * (dq_ref - dq[act])
+                + gains.kp_joint * (q_ref - q[act]))
     law = pfl_map(robot, q, dq, task, null_space='reference',
                   ddq2_ref=ddq2_ref, damping=gains.damping,
                   rank_threshold=gains.rank_threshold)
     ts = law.task
-    v = pd_task_acceleration(task, ts.y, ts.dy, ref.y, ref.dy, ref.ddy,
-                             kp=gains.kp, kd=gains.kd)
+    kp, kd = _gain_arrays(gains)
+    error, v = _error_and_v(task, ref, ts.y, ts.dy, kp, kd)
     if gains.feedforward:
         # tau_d + law(v, ddq2_ref) - law(y_d'', q2_d''): see the docstring
-        tau_a = ref.tau[A] + law.G @ (v - ref.ddy)
+        tau_a = ref.tau[act] + law.G @ (v - ref.ddy)
         if A.size > v.size:
             tau_a = tau_a + _null_space_torque(robot, q, law,
-                                               ddq2_ref - ref.ddq[A])
+                                               ddq2_ref - ddq_ref)
     else:
         tau_a = law.torque(v)
-    limits = robot.torque_limits[A]
-    clipped, sat = apply_torque_limits(tau_a, limits, clip=clip)
-    saturated = np.zeros(robot.n, dtype=bool)
-    saturated[A] = sat
-    return TrackingOutput(
-        tau=robot.full_torque(clipped), tau_unclipped=robot.full_torque(tau_a),
-        v=v, y=ts.y, dy=ts.dy, error=task_error(task, ref.y, ts.y),
-        saturated=saturated, sigma_min=law.sigma_min, rank_ok=law.rank_ok)
+    limits = robot.torque_limits[act]
+    sat = np.abs(tau_a) > limits
+    clipped = np.clip(tau_a, -limits, limits) if clip else tau_a
+    n = robot.n
+    tau, tau_unclipped = np.zeros(n), np.zeros(n)
+    tau[act] = clipped
+    tau_unclipped[act] = tau_a
+    saturated = np.zeros(n, dtype=bool)
+    saturated[act] = sat
+    return frozen_instance(
+        TrackingOutput, tau=tau, tau_unclipped=tau_unclipped, v=v, y=ts.y,
+        dy=ts.dy, error=error, saturated=saturated, sigma_min=law.sigma_min,
+        rank_ok=law.rank_ok)
 
+
+_GAINS = {}
+
+
+def _gain_arrays(gains: TrackingGains):
+    """(kp, kd) as numpy arrays (a scalar gain as a 0-d array), cached per
+    gains value, as pd_task_acceleration converts them."""
+    try:
+        out = _GAINS.get(gains)
+    except TypeError:               # a list in a field: not hashable
+        return np.asarray(gains.kp), np.asarray(gains.kd)
+    if out is None:
+        out = (np.asarray(gains.kp), np.asarray(gains.kd))
+        for a in out:
+            a.flags.writeable = False
+        if len(_GAINS) < 64:
+            _GAINS[gains] = out
+    return out
