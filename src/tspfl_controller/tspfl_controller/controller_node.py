@@ -54,6 +54,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
@@ -64,6 +65,7 @@ from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
 from tspfl_controller.task_space import PointPolar, make_task_space
 from tspfl_controller.tracking import TrackingGains, tracking_control
+from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
@@ -137,6 +139,10 @@ PARAMETERS = {
     'replan.timeout': (120.0, 's of wall time to wait for a re-plan '
                               'answer'),
     'replan.service': ('/plan_swing_up', 'name of the planning service'),
+    'serialized_io': (True, 'take /joint_states and publish /effort_command '
+                            'serialized (rclpy raw subscription, publish of '
+                            'bytes: the same messages, no Python message '
+                            'objects per cycle); false = plain messages'),
 }
 
 
@@ -245,10 +251,29 @@ class ControllerNode(Node):
                                                'controller_state', reliable)
         self.target_pub = self.create_publisher(PointStamped, 'task_target',
                                                 reliable)
+        # /joint_states in and /effort_command out as serialized messages
+        # (tspfl_sim.joint_state_cdr), unless rclpy does not read or write
+        # them so
+        self.state_reader = self.cmd_writer = None
+        if p['serialized_io']:
+            n = self.robot.n
+            reader = JointStateReader(self.names, n, n, n)
+            writer = JointStateWriter(self.act_names, effort=len(self.A))
+            if reader.check() and writer.check():
+                self.state_reader, self.cmd_writer = reader, writer
+            else:
+                self.get_logger().warning(
+                    'serialized_io: this RMW does not write JointState as '
+                    'expected: using plain messages')
         # the loop's callback on a small node of its own (tspfl_sim.spinning)
         self.loop = loop_node('controller_loop')
-        self.loop.create_subscription(JointState, 'joint_states',
-                                      self.on_joint_states, reliable)
+        if self.state_reader is not None:
+            self.loop.create_subscription(JointState, 'joint_states',
+                                          self.on_joint_states_raw, reliable,
+                                          raw=True)
+        else:
+            self.loop.create_subscription(JointState, 'joint_states',
+                                          self.on_joint_states, reliable)
         self.create_subscription(SwingUpPlan, 'plan', self.on_plan, latched)
         self.planner = self.create_client(PlanSwingUp, p['replan.service'])
         self.create_service(Trigger, '~/start', self.on_start)
@@ -302,9 +327,23 @@ class ControllerNode(Node):
         dq = np.asarray(msg.velocity)[self.index]
         return q, dq
 
+    def on_joint_states_raw(self, raw: bytes) -> None:
+        """A serialized joint state: the simulator's own (our joints, in our
+        order, a position and velocity each) read here, anything else
+        deserialized and parsed in full."""
+        got = self.state_reader.read(raw)
+        if got is None:
+            self.on_joint_states(deserialize_message(raw, JointState))
+        else:
+            self.joint_state(got[0], None, got[1], got[2])
+
     def on_joint_states(self, msg: JointState) -> None:
+        self.joint_state(ns_of(msg.header.stamp), msg)
+
+    def joint_state(self, stamp: int, msg: Optional[JointState], q=None,
+                    dq=None) -> None:
+        """The state at ``stamp``: from ``msg``, or (q, dq) already read."""
         self.rx_wall = time.monotonic()
-        stamp = ns_of(msg.header.stamp)
         self.stale = False
         if stamp == self.answered_ns:
             if self.mode != IDLE:
@@ -312,12 +351,13 @@ class ControllerNode(Node):
             return
         if stamp < self.answered_ns:
             return
-        try:
-            q, dq = self.parse_state(msg)
-        except ValueError as exc:
-            self.latest = None
-            self.go_safe('malformed joint state', str(exc), stamp)
-            return
+        if msg is not None:
+            try:
+                q, dq = self.parse_state(msg)
+            except ValueError as exc:
+                self.latest = None
+                self.go_safe('malformed joint state', str(exc), stamp)
+                return
         self.latest = (stamp, q, dq)
         if self.held is not None:
             self.held = self.latest             # still planning: keep waiting
@@ -469,11 +509,16 @@ class ControllerNode(Node):
                            time.thread_time() - t0 if t0 else 0.0)
 
     def publish_command(self, stamp: int) -> None:
-        m = self.cmd_msg
-        st = self.cmd_stamp
-        st.sec, st.nanosec = divmod(stamp, 1_000_000_000)
-        m.effort = self.command[self.act_slice].tolist()
-        self.cmd_pub.publish(m)
+        w = self.cmd_writer
+        if w is not None:
+            w.effort[:] = self.command[self.act_slice]
+            self.cmd_pub.publish(w.pack(stamp))
+        else:
+            m = self.cmd_msg
+            st = self.cmd_stamp
+            st.sec, st.nanosec = divmod(stamp, 1_000_000_000)
+            m.effort = self.command[self.act_slice].tolist()
+            self.cmd_pub.publish(m)
         self.answered_ns = max(self.answered_ns, stamp)
 
     def publish_state(self, stamp, q, dq, compute, t_plan=0.0) -> None:

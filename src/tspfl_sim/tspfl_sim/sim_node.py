@@ -45,6 +45,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
@@ -53,6 +54,7 @@ from tspfl_msgs.srv import ResetSimulation
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tspfl_sim.dynamics import NonFiniteStateError
+from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot, to_urdf
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
@@ -90,6 +92,10 @@ PARAMETERS = {
                            'refused or clipped command in this time'),
     'frame_id': ('base_link', 'frame of the pivot: /markers and /sim/status '
                               'header frame (the URDF root link)'),
+    'serialized_io': (True, 'take /effort_command and publish /joint_states '
+                            'serialized (rclpy raw subscription, publish of '
+                            'bytes: the same messages, no Python message '
+                            'objects per cycle); false = plain messages'),
 }
 ARRAY_PARAMETERS = {
     'initial_position': 'rad, initial relative joint angles, one per joint '
@@ -199,10 +205,28 @@ class SimNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, 'markers', reliable)
         self.status_pub = self.create_publisher(SimulatorStatus, '~/status',
                                                 reliable)
+        # /effort_command in and /joint_states out as serialized messages
+        # (joint_state_cdr.py), unless rclpy does not read or write them so
+        self.js_writer = self.command_reader = None
+        if p['serialized_io']:
+            n, l = self.robot.n, len(self.checker.actuated_names)
+            writer = JointStateWriter(self.names, n, n, n)
+            reader = JointStateReader(self.checker.actuated_names, effort=l)
+            if writer.check() and reader.check():
+                self.js_writer, self.command_reader = writer, reader
+            else:
+                self.get_logger().warning(
+                    'serialized_io: this RMW does not write JointState as '
+                    'expected: using plain messages')
         # the loop's callback on a small node of its own (spinning.py)
         self.loop = loop_node('sim_loop')
-        self.loop.create_subscription(JointState, 'effort_command',
-                                      self.on_command, reliable)
+        if self.command_reader is not None:
+            self.loop.create_subscription(JointState, 'effort_command',
+                                          self.on_command_raw, reliable,
+                                          raw=True)
+        else:
+            self.loop.create_subscription(JointState, 'effort_command',
+                                          self.on_command, reliable)
         self.create_subscription(PointStamped, 'task_target',
                                  self.on_target, reliable)
         self.create_service(ResetSimulation, '~/reset', self.on_reset)
@@ -241,13 +265,20 @@ class SimNode(Node):
         period's work began (thread CPU time), for the timing on /sim/status."""
         sim = self.sim
         now_ns = sim.time_ns
-        js = self.js
         stamp = self.js_stamp               # the message's own, refilled
         stamp.sec, stamp.nanosec = divmod(now_ns, 1_000_000_000)
-        js.position = sim.q.tolist()
-        js.velocity = sim.dq.tolist()
-        js.effort = sim.tau.tolist()
-        self.js_pub.publish(js)
+        w = self.js_writer
+        if w is not None:
+            w.position[:] = sim.q
+            w.velocity[:] = sim.dq
+            w.effort[:] = sim.tau
+            self.js_pub.publish(w.pack(now_ns))
+        else:
+            js = self.js
+            js.position = sim.q.tolist()
+            js.velocity = sim.dq.tolist()
+            js.effort = sim.tau.tolist()
+            self.js_pub.publish(js)
         if now_ns >= self.next_clock_ns:
             self.next_clock_ns = now_ns + self.clock_period_ns
             self.clock_msg.clock = stamp
@@ -356,11 +387,25 @@ class SimNode(Node):
             self.publish_status()
 
     # -- commands -----------------------------------------------------------
-    def on_command(self, msg: JointState) -> None:
+    def on_command_raw(self, raw: bytes) -> None:
+        """A serialized effort command: the usual one (every actuated joint
+        in joint order) read here, anything else deserialized and checked
+        in full."""
         t0 = time.thread_time()
+        got = self.command_reader.read(raw)
+        if got is None:
+            self.on_command(deserialize_message(raw, JointState), t0)
+        else:
+            self.command(self.checker.actuated_names, got[3], got[0], t0)
+
+    def on_command(self, msg: JointState, t0: float = None) -> None:
+        self.command(msg.name, msg.effort, ns_of(msg.header.stamp),
+                     time.thread_time() if t0 is None else t0)
+
+    def command(self, names, efforts, stamp_ns: int, t0: float) -> None:
+        """Check an effort command and (lockstep) step with it."""
         try:
-            cmd = self.checker.check(msg.name, msg.effort)
-            stamp_ns = ns_of(msg.header.stamp)
+            cmd = self.checker.check(names, efforts)
             if self.lockstep and stamp_ns > self.sim.time_ns:
                 raise CommandError('stamp', f'stamped {stamp_ns * 1e-9:.6f} s, '
                                    f'later than the state at '
