@@ -23,10 +23,12 @@ def probe():
     p.close()
 
 
-def start_loop(launch, mode, *controller_params, plan_depth=10, plan_seed=1):
+def start_loop(launch, mode, *controller_params, plan_depth=10, plan_seed=1,
+               sim_params=()):
     """sim, controller and a short plan (the planner's search cut at
     ``plan_depth`` steps of 0.15 s) on /plan."""
-    sim = launch.command(node_argv('tspfl_sim', 'sim_node', 'sim', f'mode:={mode}'),
+    sim = launch.command(node_argv('tspfl_sim', 'sim_node', 'sim', f'mode:={mode}',
+                                   *sim_params),
                          name='sim')
     ctl = launch.command(node_argv('tspfl_controller', 'controller_node', 'controller',
                                    'replan.enabled:=false', *controller_params),
@@ -76,15 +78,17 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
     assert ctl.is_running() and sim.is_running()
 
 
-def record_lockstep_run(launch, seed, until_s):
+def record_lockstep_run(launch, seed, until_s, serialized=True):
     """One lockstep run recorded by a fresh probe (nothing of an earlier
-    run can arrive in it)."""
+    run can arrive in it); ``serialized``: the nodes' serialized_io."""
     from ros_probe import Probe
     from sensor_msgs.msg import JointState
     probe = Probe()
+    io = [] if serialized else ['serialized_io:=false']
     try:
         box = probe.record('/joint_states', JointState)
-        sim, ctl, plan = start_loop(launch, 'lockstep', plan_depth=8, plan_seed=seed)
+        sim, ctl, plan = start_loop(launch, 'lockstep', *io, plan_depth=8,
+                                    plan_seed=seed, sim_params=io)
         probe.wait_for(lambda: box and ns(box[-1].header.stamp) >= until_s * 1e9, 240,
                        f'{until_s} s of sim time',
                        on_timeout=lambda: sim.describe() + ctl.describe())
@@ -111,6 +115,19 @@ def test_lockstep_gives_the_same_trajectory_twice(launch):
         moved += any(a[t][2])
     assert moved > 0.5 * len(common)           # torque was applied: it moved
     assert np.abs(np.array(a[common[-1]][0])).max() > 0.05
+
+
+def test_serialized_io_gives_the_trajectory_of_plain_messages(launch):
+    """The loop's topics taken and published serialized (the default) or as
+    plain messages (serialized_io:=false in both nodes): the same states,
+    bit for bit."""
+    a = record_lockstep_run(launch, seed=4, until_s=1.0)
+    b = record_lockstep_run(launch, seed=4, until_s=1.0, serialized=False)
+    common = sorted(set(a) & set(b))
+    assert len(common) >= 0.8 * 500, (len(a), len(b), len(common))
+    for t in common:
+        assert a[t] == b[t], f'runs differ at t = {t * 1e-9:.3f} s'
+    assert sum(any(a[t][2]) for t in common) > 0.5 * len(common)
 
 
 def test_zero_torque_on_non_finite_or_malformed_state_then_resume(launch, probe):

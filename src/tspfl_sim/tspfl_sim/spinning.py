@@ -30,15 +30,20 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 from rclpy.task import Task
 
 
 def loop_node(name: str, context=None) -> Node:
-    """A node for the loop callback only: no parameter services, no rosout."""
+    """A node for the loop callback only: no parameter services, no rosout,
+    and no /clock subscription (a parameter file's ``/**: use_sim_time:
+    true`` reaches this node too; it keeps no time of its own, and /clock
+    would wake the loop for nothing)."""
     return Node(name, context=context, start_parameter_services=False,
-                enable_rosout=False)
+                enable_rosout=False, parameter_overrides=[
+                    Parameter('use_sim_time', Parameter.Type.BOOL, False)])
 
 
 class LoopSpinner:
