@@ -46,6 +46,7 @@ planner:
     search.torque_margin: 0.0             # fraction of each torque limit held back for feedback, in [0, 1)
     search.pruning_alpha: 0.25            # alpha of Algorithm 2, in (0, 1]
     search.energy_weight: 1.0             # metric weight of |E - E_goal| / E_goal
+    search.energy: total                  # E in the metric: 'total' (the paper's) or 'com' (the COM's motion alone: whirling links do not count)
     search.posture_weight: 0.05           # metric weight of the base-weighted |q_i| / pi, i >= 2
     search.whirl_limit: false             # forbid |q_i| > pi (i >= 2) along every step
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)

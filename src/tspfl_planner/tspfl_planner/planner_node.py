@@ -64,6 +64,8 @@ SEARCH_DESCRIPTIONS = {
                      'in [0, 1)',
     'pruning_alpha': 'alpha of Algorithm 2, in (0, 1]',
     'energy_weight': 'metric weight of |E - E_goal| / E_goal',
+    'energy': "E in the metric: 'total' (the paper's) or 'com' (the energy "
+              "of the COM's motion alone: whirling links do not count)",
     'posture_weight': 'metric weight of the base-weighted |q_i| / pi, i >= 2',
     'whirl_limit': 'forbid |q_i| > pi (i >= 2) along every step',
     'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '

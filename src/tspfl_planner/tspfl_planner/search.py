@@ -65,6 +65,7 @@ class SearchOptions:
     torque_margin: float = 0.0          # plan within (1 - margin) * limit
     pruning_alpha: float = 0.25         # alpha of Algorithm 2
     energy_weight: float = 1.0          # metric: |E - E_goal| / E_goal
+    energy: str = 'total'               # E in the metric: 'total' | 'com' | 'both'
     posture_weight: float = 0.05        # metric: sum_i w_i |q_i| / pi
     goal_weight: float = 0.0            # metric: COM angle, r_com near E_goal
     whirl_limit: bool = False           # hard |q_i| <= pi (i>=2) at substeps
@@ -106,6 +107,8 @@ class SearchOptions:
             bad('integrator', "must be 'dopri5' or 'rk4'")
         if not (np.isfinite(self.tolerance) and 0 < self.tolerance <= 0.1):
             bad('tolerance', 'must be in (0, 0.1] (rad, rad/s)')
+        if self.energy not in ('total', 'com', 'both'):
+            bad('energy', "must be 'total', 'com' or 'both'")
         if self.action_grid not in ('least_torque', 'feasible', 'fixed'):
             bad('action_grid', "must be 'least_torque', 'feasible' or 'fixed'")
         if not 1 <= self.actions_per_dim <= 101:
@@ -209,12 +212,26 @@ def _action_offsets(opts: SearchOptions) -> np.ndarray:
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing='ij')], 1)
 
 
-def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, e_goal,
-           r_straight):
-    """Algorithm 2's distance (B,): lower is closer to the goal.
-    ``com`` (B, 2) is (theta_com, r_com) of the states.
+def com_energy(p: kernels.ChainParams, com, dcom):
+    """Energy of the COM's own motion (B,), J: total mass at the COM, its
+    speed and height (theta_com from hanging, r_com; and their rates). The
+    total energy is this plus the links' motion about the COM (Koenig), which
+    lifts nothing: a whirling chain can hold the goal's total energy with
+    its COM low."""
+    theta, r = com[:, 0], com[:, 1]
+    speed2 = dcom[:, 1] ** 2 + (r * dcom[:, 0]) ** 2
+    return p.total_mass * (0.5 * speed2 - p.gravity * r * np.cos(theta))
 
-    The paper's terms: the energy difference to the goal, and a weighted sum
+
+def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, dcom,
+           e_goal, r_straight):
+    """Algorithm 2's distance (B,): lower is closer to the goal.
+    ``com`` (B, 2) is (theta_com, r_com) of the states, ``dcom`` its rate.
+
+    The paper's terms: the energy difference to the goal (E the total
+    energy, or with ``energy='com'`` that of the COM's motion alone, see
+    :func:`com_energy`, or with 'both' the mean of the two differences),
+    and a weighted sum
     of each joint's distance from the straight pose (on unwound angles),
     joints nearer the base weighted more; the base is charged only for
     winding past upright. With ``goal_weight`` > 0, near the goal energy the
@@ -222,8 +239,12 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, e_goal,
     alone pumps, but does not aim).
     """
     n = p.n
-    energy = kernels.energy_batch(p, q, dq)
-    e_err = np.abs(energy - e_goal) / e_goal
+    e_err = 0.0
+    if opts.energy in ('total', 'both'):
+        e_err = np.abs(kernels.energy_batch(p, q, dq) - e_goal) / e_goal
+    if opts.energy in ('com', 'both'):
+        e_com = np.abs(com_energy(p, com, dcom) - e_goal) / e_goal
+        e_err = e_com if opts.energy == 'com' else 0.5 * (e_err + e_com)
     cost = opts.energy_weight * e_err
     # joints nearer the base weigh more: n, n-1, ..., 1 (normalized)
     w = np.arange(n, 0, -1, dtype=float)
@@ -348,7 +369,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         counts = counts[keep]
         v_new = v[parent, action]
         wind_new = np.maximum(winding[parent], np.abs(q_new))
-        y, _, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
+        y, dy, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
                                                ('angle', 'radius'))
         hit = goal_time > 0
         levels = np.zeros(hit.size, dtype=int)
@@ -378,7 +399,8 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         parent, tau, v_new = parent[alive], tau[alive], v_new[alive]
         q_new, dq_new, wind_new = q_new[alive], dq_new[alive], wind_new[alive]
         counts = counts[alive]
-        cost = metric(p, opts, q_new, dq_new, y[alive], e_goal, r_straight)
+        cost = metric(p, opts, q_new, dq_new, y[alive], dy[alive], e_goal,
+                      r_straight)
         if alive.size > B:
             sel = prune(rng, cost, B, opts.pruning_alpha)
         else:
