@@ -459,7 +459,9 @@ class ControllerNode(Node):
             except ValueError as exc:
                 reason = ('the law is undefined here', str(exc))
             else:
-                if not np.all(np.isfinite(out.tau)):
+                # (a finite sum proves every entry finite: the cheap test)
+                if not math.isfinite(sum(out.tau.tolist())) and \
+                        not np.isfinite(out.tau).all():
                     reason = ('non-finite torque', f'{out.tau.tolist()}')
                 elif self.rank.degenerate(stamp * 1e-9, out.sigma_min):
                     reason = ('rank-degenerate Jbar',

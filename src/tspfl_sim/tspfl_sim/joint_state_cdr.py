@@ -122,6 +122,9 @@ class JointStateReader:
         self.names = list(names)
         self.encoded_names = [n.encode() for n in self.names]
         self.sizes = (position, velocity, effort)
+        # the names as JointStateWriter writes them (zero padding): one
+        # comparison instead of one per name for the tspfl nodes' messages
+        self._names_block = encode_strings(self.names)
 
     def read(self, raw: bytes) -> Optional[Tuple[int, np.ndarray, np.ndarray,
                                                  np.ndarray]]:
@@ -131,16 +134,21 @@ class JointStateReader:
             sec, nanosec = _STAMP.unpack_from(raw, 4)
             o = 16 + _U32.unpack_from(raw, 12)[0]       # after frame_id
             o += -o % 4
-            (count,) = _U32.unpack_from(raw, o)
-            o += 4
-            if count != len(self.encoded_names):
-                return None
-            for want in self.encoded_names:
-                o += -o % 4
-                (size,) = _U32.unpack_from(raw, o)
-                if size != len(want) + 1 or raw[o + 4:o + 3 + size] != want:
+            block = self._names_block
+            if raw[o:o + len(block)] == block:
+                o += len(block)
+            else:                   # other padding bytes, or other names
+                (count,) = _U32.unpack_from(raw, o)
+                o += 4
+                if count != len(self.encoded_names):
                     return None
-                o += 4 + size
+                for want in self.encoded_names:
+                    o += -o % 4
+                    (size,) = _U32.unpack_from(raw, o)
+                    if size != len(want) + 1 or \
+                            raw[o + 4:o + 3 + size] != want:
+                        return None
+                    o += 4 + size
             arrays = []
             for want in self.sizes:
                 o += -o % 4
@@ -152,10 +160,12 @@ class JointStateReader:
                     o = _pad(o, 8)
                     if o + 8 * count > len(raw):
                         return None
-                arrays.append(np.frombuffer(raw, dtype='<f8', count=count,
-                                            offset=o).astype(float))
-                o += 8 * count
-        except struct.error:        # truncated
+                    arrays.append(np.frombuffer(raw, dtype='<f8', count=count,
+                                                offset=o).astype(float))
+                    o += 8 * count
+                else:
+                    arrays.append(np.empty(0))
+        except (struct.error, ValueError):      # truncated
             return None
         return sec * 1_000_000_000 + nanosec, arrays[0], arrays[1], arrays[2]
 
