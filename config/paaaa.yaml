@@ -27,7 +27,7 @@
 # control_period and gains.* (the plan's closed-loop check runs the same law).
 planner:
   ros__parameters:
-    seed: 1                               # used when a request leaves its seed at 0
+    seed: 2                               # used when a request leaves its seed at 0
     attempts: 3                           # searches with seeds seed, seed+1, ... until a plan passes both checks
     search.task: com_polar                # task space: 'com_polar' (theta_com, r_com), 'theta_com' or 'theta_end'
     search.actions_per_dim: 11            # N, task accelerations per task coordinate

@@ -26,15 +26,15 @@ def probe():
     p.close()
 
 
-def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path):
-    """The Acrobot config (config/pa.yaml: PA, 2 N m, theta_com task).
-
-    Why not PAAAA, the paper's robot: at the time of writing the planner
-    takes tens of seconds per search for it and most seeds fail its
-    closed-loop check (README, bench/plan_bench.py), so no PAAAA
-    configuration reliably reached level 1 within a few minutes on 2 cores;
-    PA plans and verifies in about 10 s. The motion is judged from what the
-    simulator published, recorded here independently of the bringup.
+@pytest.mark.parametrize('robot, pattern', [('paaaa', 'PAAAA'), ('pa', 'PA')])
+def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
+                                                   robot, pattern):
+    """The bringup with config/<robot>.yaml as it is (its seed, its search
+    settings): PAAAA, the paper's robot (2 N m, task (theta_com, r_com);
+    about 20-60 s of planning on 2 cores, then ~5 s of motion in lockstep),
+    and the Acrobot PA (theta_com task, ~10 s). The motion is judged from
+    what the simulator published, recorded here independently of the
+    bringup.
     """
     from sensor_msgs.msg import JointState
     from tspfl_planner.goals import GoalSpec, goal_levels, wrap
@@ -42,7 +42,7 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path):
     from tspfl_sim.model import Robot
     js = probe.record('/joint_states', JointState, depth=5000)
     summary_path = tmp_path / 'summary.json'
-    run = launch.command([BRINGUP, '--robot', 'pa', '--seed', '1', '--no-bag',
+    run = launch.command([BRINGUP, '--robot', robot, '--no-bag',
                           '--summary-json', summary_path,
                           '--log-dir', tmp_path / 'nodes', '--timeout', '600'],
                          name='bringup')
@@ -62,7 +62,7 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path):
     assert 'all nodes stopped' in out
 
     # what the simulator actually published, judged here
-    robot = Robot.from_pattern('PA')
+    robot = Robot.from_pattern(pattern)
     names = list(js[0].name)
     order = [names.index(n) for n in robot.joint_names]
     t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in js])

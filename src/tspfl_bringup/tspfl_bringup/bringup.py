@@ -1,6 +1,6 @@
 """tspfl_bringup: the closed-loop swing-up in one command.
 
-    tspfl_bringup [--robot paaaa] [--seed 1] [--mode lockstep|realtime]
+    tspfl_bringup [--robot paaaa] [--seed 0] [--mode lockstep|realtime]
                   [--duration S] [--max-planning-time S] [--param NAME:=VALUE]
 
 Starts the simulator, the planner and the controller as separate processes,
@@ -72,8 +72,9 @@ def parse_args(argv):
     ap.add_argument('--robot', default='paaaa',
                     help='robot config: a name in config/ (pa, paaaa, papaa, '
                          'papap, aaaaa) or a path to a YAML file')
-    ap.add_argument('--seed', type=int, default=1,
-                    help='seed of the plan request (0: the planner parameter)')
+    ap.add_argument('--seed', type=int, default=0,
+                    help="seed of the plan request (0: the planner's seed "
+                         "parameter, from the config)")
     ap.add_argument('--mode', choices=('lockstep', 'realtime'),
                     default='lockstep', help='simulator timing')
     ap.add_argument('--duration', type=float, default=0.0,
