@@ -92,6 +92,7 @@ class LoopSpinner:
             raise
         self._sub_handles = [entry[1] for entry in self.subscriptions]
         self._timer_handles = [entry[1] for entry in self.timers]
+        self._sigint_handle = self.sigint_gc.handle
 
     def __enter__(self) -> 'LoopSpinner':
         return self
@@ -117,7 +118,7 @@ class LoopSpinner:
             ws.add_subscription(handle)
         for handle in self._timer_handles:
             ws.add_timer(handle)
-        ws.add_guard_condition(self.sigint_gc.handle)
+        ws.add_guard_condition(self._sigint_handle)
         ws.wait(timeout_ns)
         if not self.context.ok():
             raise ExternalShutdownException()
@@ -181,7 +182,7 @@ def spin_loop_and_rest(loop: Node, rest: Node, *,
     next_rest = 0
     try:
         with LoopSpinner(loop) as hot:
-            while context.ok():
+            while True:         # hot.spin_once raises once shut down
                 now = time.monotonic_ns()
                 if now >= next_rest:
                     next_rest = now + rest_ns
