@@ -19,8 +19,9 @@ a bare rclpy ping-pong measured in the same run.
    command out).
 3. ping-pong again (the machine is shared: two figures show the noise).
 
-Prints a table and the two targets of issue 5: faster than real time, and
-the closed loop at >= 70% of the ping-pong rate. Every process is stopped
+Prints a table (with the load average at the start and the end: the
+machine may be shared) and the two targets of issue 5: faster than real
+time, and the closed loop at >= 70% of the ping-pong rate. Every process is stopped
 at the end (SIGINT to its process group, then SIGKILL).
 """
 
@@ -303,12 +304,14 @@ def main():
     logdir = Path(tempfile.mkdtemp(prefix='tspfl_bench_'))
     print(f'closed-loop bench: {pattern}, domain {os.environ["ROS_DOMAIN_ID"]}'
           f', logs in {logdir}', flush=True)
+    load0 = os.getloadavg()
     pp1 = pingpong(args, logdir, 'before')
     print(f'  ping-pong (before): {pp1:.0f} round trips/s', flush=True)
     cl = closed_loop(args, logdir, config)
     print(f'  closed loop: {cl["cycles_per_s"]:.0f} cycles/s', flush=True)
     pp2 = pingpong(args, logdir, 'after')
     print(f'  ping-pong (after): {pp2:.0f} round trips/s', flush=True)
+    load1 = os.getloadavg()
     pp = (pp1 + pp2) / 2
     ratio = cl['cycles_per_s'] / pp
     rows = [
@@ -326,6 +329,9 @@ def main():
                                             f'({cl["ctl_samples"]} samples)'),
         ('cycle time, DDS round trip', f'{1e6 / cl["cycles_per_s"]:.0f} us, '
                                        f'{1e6 / pp:.0f} us'),
+        ('load average (1, 5, 15 min)', 'start ' + ' '.join(
+            f'{x:.2f}' for x in load0) + ', end ' + ' '.join(
+            f'{x:.2f}' for x in load1) + f' ({os.cpu_count()} CPUs)'),
     ]
     width = max(len(k) for k, _ in rows)
     print()
