@@ -11,9 +11,13 @@ point, for the simulator's markers). Services: ~/start and ~/stop
 The control step runs in the /joint_states callback (no timer on the
 critical path): in lockstep the simulator waits for exactly that answer.
 That subscription sits on a small node of its own, ``controller_loop``,
-spun in the same thread as this node (tspfl_sim.spinning: two
-SingleThreadedExecutors, one thread), so the loop does not pay for the wait
-set of the parameters, services, timers and the planner client. The law is
+waited on by a lean wait set in the same thread as this node's executor
+(tspfl_sim.spinning), so the loop does not pay for the wait set of the
+parameters, services, timers and the planner client; with
+``serialized_io`` it takes the joint states serialized and publishes the
+commands as bytes (tspfl_sim.joint_state_cdr: no Python message objects
+per cycle; any other message is deserialized and checked as before). The
+law is
 ``tspfl_controller.tracking.tracking_control``: task-space PFL with PD on y,
 null-space PD toward the plan's actuated joints (Theorem 2), the plan's
 torque as feed-forward, clipped to the limits; the same function the

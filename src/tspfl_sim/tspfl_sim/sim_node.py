@@ -27,8 +27,13 @@ Timing (parameter ``mode``):
 
 The math lives in :mod:`tspfl_sim.simulator`; this file only wires it. The
 effort-command subscription (and the realtime pacing timer) sit on a small
-node of their own, ``sim_loop``, so that the loop's callback does not pay
-for the wait set of everything else (:mod:`tspfl_sim.spinning`).
+node of their own, ``sim_loop``, waited on by a lean wait set, so that the
+loop's callback does not pay for the wait set of everything else
+(:mod:`tspfl_sim.spinning`). With ``serialized_io`` (default) the commands
+are taken serialized and /joint_states published as bytes
+(:mod:`tspfl_sim.joint_state_cdr`): the same messages, no Python message
+objects per cycle; a command with other names, order or sizes is
+deserialized and checked in full.
 """
 
 from __future__ import annotations
