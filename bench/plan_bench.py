@@ -16,6 +16,7 @@ D; under 1 s with tuned settings. Timings on a shared 2-core machine vary
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -28,29 +29,32 @@ from tspfl_sim.model import Robot
 
 PAPER_SIMULATIONS = 1.9e6
 
-TUNED = SearchOptions()
-#: (label, pattern, options, robot keyword arguments)
+TUNED = SearchOptions()                       # the paper's energy metric
+COM = TUNED.with_overrides(energy='com')      # COM-energy metric
+LITERAL = SearchOptions.paper_literal()
+#: (label, pattern, options, robot keyword arguments); "tuned" rows use the
+#: search settings of config/<robot>.yaml
 CONFIGS = [
-    ('AAAAA tuned', 'AAAAA', TUNED, {}),
-    ('AAAAA paper-literal', 'AAAAA', SearchOptions.paper_literal(), {}),
-    ('PAAAA tuned', 'PAAAA', TUNED, {}),
-    ('PAAAA paper-literal', 'PAAAA', SearchOptions.paper_literal(), {}),
-    ('PAAAA fast (N=7, K=1)', 'PAAAA',
-     TUNED.with_overrides(actions_per_dim=7, branching=1.0), {}),
-    ('PAAAA feasible grid', 'PAAAA', TUNED.with_overrides(
-        action_grid='feasible', action_half_width=(1.0, 1.0)), {}),
-    ('PAPAA tuned', 'PAPAA', TUNED, {}),
-    ('PAPAA paper-literal', 'PAPAA', SearchOptions.paper_literal(), {}),
-    ('PAPAP tuned', 'PAPAP', TUNED, {}),
-    ('PAPAP paper-literal', 'PAPAP', SearchOptions.paper_literal(), {}),
-    ('PAAAA level 2', 'PAAAA', TUNED.with_overrides(
+    ('AAAAA tuned (COM energy)', 'AAAAA', COM, {}),
+    ('AAAAA total energy', 'AAAAA', TUNED, {}),
+    ('AAAAA paper-literal', 'AAAAA', LITERAL, {}),
+    ('PAAAA tuned (total energy)', 'PAAAA', TUNED, {}),
+    ('PAAAA COM energy', 'PAAAA', COM, {}),
+    ('PAAAA paper-literal', 'PAAAA', LITERAL, {}),
+    ('PAAAA fast (N=5, K=4, COM)', 'PAAAA',
+     COM.with_overrides(actions_per_dim=5, branching=4.0), {}),
+    ('PAPAA tuned (COM energy)', 'PAPAA', COM, {}),
+    ('PAPAA paper-literal', 'PAPAA', LITERAL, {}),
+    ('PAPAP tuned (COM energy)', 'PAPAP', COM, {}),
+    ('PAPAP paper-literal', 'PAPAP', LITERAL, {}),
+    ('PAAAA level 2 (COM energy)', 'PAAAA', COM.with_overrides(
         depth_limit=200, goal=TUNED.goal.__class__(level=2)), {}),
     ('PA Acrobot, theta_com', 'PA', TUNED.with_overrides(
         task='theta_com', action_half_width=(1.5,), depth_limit=200), {}),
     ('PA Acrobot, theta_end', 'PA', TUNED.with_overrides(
         task='theta_end', action_half_width=(1.5,), depth_limit=200), {}),
     ('PAA 3-link', 'PAA', TUNED, {}),
-    ('PAAAAAA 7-link', 'PAAAAAA', TUNED, {}),
+    ('PAAAAAA 7-link (COM energy)', 'PAAAAAA', COM, {}),
     ('PAAAA 1-DOF theta_com', 'PAAAA',
      TUNED.with_overrides(task='theta_com', action_half_width=(1.5,)), {}),
 ]
@@ -123,12 +127,15 @@ def main(argv=None):
     if args.quick:
         args.seeds, args.max_time = 2, 30.0
     results = []
+    load0 = os.getloadavg()[0]
     for label, pattern, opts, kw in CONFIGS:
         if args.only and args.only not in label:
             continue
         results.append((label, run(label, pattern, opts, kw,
                                    range(args.seeds), args.max_time)))
     print(table(results))
+    print(f'load average (1 min) {load0:.1f} at the start, '
+          f'{os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} cores')
 
 
 if __name__ == '__main__':

@@ -46,11 +46,11 @@ planner:
     search.torque_margin: 0.0             # fraction of each torque limit held back for feedback, in [0, 1)
     search.pruning_alpha: 0.25            # alpha of Algorithm 2, in (0, 1]
     search.energy_weight: 1.0             # metric weight of |E - E_goal| / E_goal
-    search.energy: total                  # E in the metric: 'total' (the paper's) or 'com' (the COM's motion alone: whirling links do not count)
+    search.energy: com                    # E in the metric: 'total' (the paper's) or 'com' (the COM's motion alone: whirling links do not count)
     search.posture_weight: 0.05           # metric weight of the base-weighted |q_i| / pi, i >= 2
     search.whirl_limit: false             # forbid |q_i| > pi (i >= 2) along every step
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)
-    search.max_time: 60.0                 # s, default wall-clock budget of one search
+    search.max_time: 180.0                # s, wall-clock budget of a request (all attempts together)
     search.goal_headroom: 0.5             # the search aims at theta_tolerance * (1 - this)
     search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
     goal.level: 1                         # goal level searched for by default: 1, 2 or 3

@@ -9,11 +9,6 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source setup_env.sh
 export MPLBACKEND=Agg
 if [ "$#" -eq 0 ]; then
-    # The paper's PAAAA robot plans too slowly and too rarely survives the
-    # closed-loop check for a demo yet (README, planner results); the
-    # Acrobot swings up in about half a minute. `make demo ARGS='--robot
-    # paaaa'` runs the paper's robot.
-    echo "demo: the Acrobot (config/pa.yaml); make demo ARGS='--robot paaaa' swings up the paper's 5-link robot (2-3 min of planning here)"
-    set -- --robot pa
+    echo "demo: the paper's PAAAA robot (config/paaaa.yaml; ~20-60 s of planning on 2 cores, then the swing-up); make demo ARGS='--robot pa' runs the Acrobot"
 fi
 exec tspfl_bringup "$@"
