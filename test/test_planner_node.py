@@ -62,6 +62,12 @@ def test_plan_over_dds_is_verified(launch, tmp_path):
     assert line and line.group(1) == 'PA'
     assert int(line.group(2)) == len(plan['time'])
     assert int(line.group(3)) == plan['seed']
+    # a later request with another outcome (a re-plan that fails, say) gets
+    # its own answer: once, the node's log call raised on the change of
+    # severity and every answer after a success became ERROR_INTERNAL
+    c = client(launch, '--seed', '1', '--depth-limit', '2', name='after')
+    assert c.wait(timeout=120.0) == 1, c.describe()
+    assert 'ERROR_NO_PLAN' in c.output(), c.output() + planner.describe()
     assert planner.is_running()
 
 

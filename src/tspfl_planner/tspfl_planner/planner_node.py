@@ -253,10 +253,13 @@ class PlannerNode(Node):
             resp.plan = plan_to_msg(self.robot, outcome, seed=outcome.seed,
                                     header=header, verify_step=verify.fine_step,
                                     segment_tolerance=verify.segment_tolerance)
-        log = self.get_logger().info if outcome.success else \
-            self.get_logger().warning
-        log(f'{"plan ready" if outcome.success else "no plan"} in '
-            f'{outcome.planning_time:.2f} s: {outcome.message}')
+        # two call sites: rclpy refuses a call site whose severity changes
+        # between calls ("Logger severity cannot be changed between calls")
+        said = f'in {outcome.planning_time:.2f} s: {outcome.message}'
+        if outcome.success:
+            self.get_logger().info(f'plan ready {said}')
+        else:
+            self.get_logger().warning(f'no plan {said}')
         if outcome.success:
             self.publisher.publish(resp.plan)
         return resp
