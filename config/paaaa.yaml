@@ -100,9 +100,9 @@ controller:
     gains.damping: 0.0001         # damped pseudo-inverse of Jbar near rank loss
     gains.rank_threshold: 1.0e-06 # sigma_min(Jbar) below this counts as rank loss
     safety.rank_grace: 0.1        # s of sim time with rank loss before zero torque
-    replan.enabled: false         # off for PAAAA: a re-plan takes 30-60 s here (longer than the
-                                  # chain takes to diverge), and with it on the seed-2 run
-                                  # missed level 1 that it reaches with it off (README)
+    replan.enabled: false         # off for PAAAA: the verified plan reaches level 1 by itself in
+                                  # lockstep, and the re-plan the controller then asks for (the chain
+                                  # falls after the plan) timed out here (60 s, depth 38, load 4-5)
     replan.error_threshold: [1.0, 0.15]   # rad (and m) per task coordinate: |y_d - y| above it ...
     replan.error_duration: 0.3    # s of sim time ... for this long -> re-plan
     replan.saturation_fraction: 1.0   # share of saturated cycles within replan.window -> re-plan
