@@ -53,6 +53,7 @@ planner:
     search.max_time: 180.0                # s, wall-clock budget of a request (all attempts together)
     search.goal_headroom: 0.5             # the search aims at theta_tolerance * (1 - this)
     search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
+    search.internal_weight: 0.0           # metric weight of (E - E_com) / E_goal: the links' motion about the COM
     goal.level: 1                         # goal level searched for by default: 1, 2 or 3
     goal.theta_tolerance: 0.1             # rad, |theta_com - pi| accepted as upright
     goal.radius_fraction: 0.8             # of the straight chain r_com, least accepted r_com

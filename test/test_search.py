@@ -177,3 +177,41 @@ def test_start_state_validation():
         plan_swing_up(robot, [0.0] * 3, [], SMALL, seed=0)
     with pytest.raises(ValueError, match='start_velocity'):
         plan_swing_up(robot, [], [0, 0, float('nan'), 0, 0], SMALL, seed=0)
+
+
+def test_com_energy_is_the_energy_of_the_com_motion():
+    """search.com_energy from (theta_com, r_com) and their rates equals
+    M (|v_com|^2 / 2 + g z_com) from Pinocchio's COM, never exceeds the total
+    energy (Koenig: the rest is the links' motion about the COM), and equals
+    the goal energy for the straight chain at rest upright."""
+    from tspfl_planner import kernels
+    from tspfl_planner.search import com_energy
+    from tspfl_sim.dynamics import center_of_mass, total_energy
+    robot = Robot.from_pattern('PAPAA')
+    p = kernels.chain_params(robot)
+    rng = np.random.default_rng(8)
+    q = rng.uniform(-3, 3, (20, robot.n))
+    dq = rng.normal(0, 3, (20, robot.n))
+    y, dy, _, _ = kernels.point_polar_batch(p, q, dq, 'com',
+                                            ('angle', 'radius'))
+    own = com_energy(p, y, dy)
+    mass = sum(robot.spec.masses)
+    for b in range(len(q)):
+        c, v = center_of_mass(robot, q[b], dq[b])
+        expected = mass * (0.5 * v @ v + robot.spec.gravity * c[2])
+        assert own[b] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        assert own[b] <= total_energy(robot, q[b], dq[b]) + 1e-9
+    qu, dqu = robot.upright_state()
+    y, dy, _, _ = kernels.point_polar_batch(p, qu[None], dqu[None], 'com',
+                                            ('angle', 'radius'))
+    assert com_energy(p, y, dy)[0] == pytest.approx(
+        kernels.upright_energy(p), rel=1e-12)
+
+
+@pytest.mark.parametrize('bad', [dict(energy='kinetic'),
+                                 dict(internal_weight=-1.0),
+                                 dict(integrator='euler'),
+                                 dict(tolerance=0.0)])
+def test_metric_and_integrator_options_are_validated(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        SearchOptions(**bad).validate()

@@ -73,6 +73,8 @@ SEARCH_DESCRIPTIONS = {
     'max_time': 's, default wall-clock budget of one search',
     'goal_headroom': 'the search aims at theta_tolerance * (1 - this) (and a '
                      'slightly larger r_com), in [0, 1)',
+    'internal_weight': "metric weight of (E - E_com) / E_goal, the energy "
+                       "of the links' motion about the COM (0 = none)",
     'goal_weight': 'metric weight of the COM angle and r_com shortfall near '
                    'the goal energy (0 = the paper\'s metric)',
 }

@@ -68,6 +68,7 @@ class SearchOptions:
     energy: str = 'total'               # E in the metric: 'total' | 'com' | 'both'
     posture_weight: float = 0.05        # metric: sum_i w_i |q_i| / pi
     goal_weight: float = 0.0            # metric: COM angle, r_com near E_goal
+    internal_weight: float = 0.0        # metric: (E - E_com) / E_goal
     whirl_limit: bool = False           # hard |q_i| <= pi (i>=2) at substeps
     max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
     max_time: float = 60.0              # s of wall time, then give up
@@ -142,7 +143,7 @@ class SearchOptions:
                 and 0 <= self.goal_headroom < 1):
             bad('goal_headroom', 'must be in [0, 1)')
         for name in ('damping', 'energy_weight', 'posture_weight', 'goal_weight',
-                     'max_joint_speed'):
+                     'internal_weight', 'max_joint_speed'):
             x = getattr(self, name)
             if not (np.isfinite(x) and x >= 0):
                 bad(name, 'must be finite and >= 0')
@@ -230,8 +231,9 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, dcom,
 
     The paper's terms: the energy difference to the goal (E the total
     energy, or with ``energy='com'`` that of the COM's motion alone, see
-    :func:`com_energy`, or with 'both' the mean of the two differences),
-    and a weighted sum
+    :func:`com_energy`, or with 'both' the mean of the two differences;
+    ``internal_weight`` charges the energy of the links' motion about the
+    COM), and a weighted sum
     of each joint's distance from the straight pose (on unwound angles),
     joints nearer the base weighted more; the base is charged only for
     winding past upright. With ``goal_weight`` > 0, near the goal energy the
@@ -239,13 +241,16 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, dcom,
     alone pumps, but does not aim).
     """
     n = p.n
-    e_err = 0.0
-    if opts.energy in ('total', 'both'):
-        e_err = np.abs(kernels.energy_batch(p, q, dq) - e_goal) / e_goal
-    if opts.energy in ('com', 'both'):
-        e_com = np.abs(com_energy(p, com, dcom) - e_goal) / e_goal
-        e_err = e_com if opts.energy == 'com' else 0.5 * (e_err + e_com)
+    total = kernels.energy_batch(p, q, dq)
+    own = com_energy(p, com, dcom)
+    e_err = {'total': np.abs(total - e_goal) / e_goal,
+             'com': np.abs(own - e_goal) / e_goal}
+    e_err['both'] = 0.5 * (e_err['total'] + e_err['com'])
+    e_err = e_err[opts.energy]
     cost = opts.energy_weight * e_err
+    if opts.internal_weight > 0:
+        # the links' motion about the COM: the shape motion that whirls
+        cost = cost + opts.internal_weight * (total - own) / e_goal
     # joints nearer the base weigh more: n, n-1, ..., 1 (normalized)
     w = np.arange(n, 0, -1, dtype=float)
     w /= w.sum()
