@@ -168,17 +168,19 @@ def test_constraints_checked_along_the_step(integrator):
     assert not ok[0]
 
 
+def _swinging_through_the_top():
+    """An Acrobot straight, just before upright and fast, and a goal of
+    0.05 rad around upright: (robot, params, q, dq, tau, goal)."""
+    robot = Robot.from_pattern('PA')
+    goal = kernels.goal_vector(0.05, 0.8 * robot.straight_com_radius())
+    return (robot, kernels.chain_params(robot), np.array([[np.pi - 0.3, 0.0]]),
+            np.array([[3.0, 0.0]]), np.zeros((1, 2)), goal)
+
+
 def test_goal_met_between_knots_stops_the_child():
     """The goal is tested at every substep; a child stops where it is met,
     and the state returned is that state."""
-    robot = Robot.from_pattern('PA')
-    p = kernels.chain_params(robot)
-    # swinging through the top: straight, just before upright, fast
-    q = np.array([[np.pi - 0.3, 0.0]])
-    dq = np.array([[3.0, 0.0]])
-    tau = np.zeros((1, 2))
-    r = robot.straight_com_radius()
-    goal = kernels.goal_vector(0.05, 0.8 * r)
+    robot, p, q, dq, tau, goal = _swinging_through_the_top()
     q1, dq1, ok, goal_time, counts = kernels.simulate_batch(
         p, q, dq, tau, duration=0.3, substep=0.005, goal=goal)
     h = 0.3 / counts[0]
@@ -201,13 +203,7 @@ def test_dopri5_stops_at_the_goal_inside_a_step():
     """dopri5 tests the goal on its dense output every goal_dt s near the
     top: it stops at the first sample in the goal, with the state there
     (Pinocchio agrees), and goal_dt earlier the goal was not met."""
-    robot = Robot.from_pattern('PA')
-    p = kernels.chain_params(robot)
-    q = np.array([[np.pi - 0.3, 0.0]])
-    dq = np.array([[3.0, 0.0]])
-    tau = np.zeros((1, 2))
-    r = robot.straight_com_radius()
-    goal = kernels.goal_vector(0.05, 0.8 * r)
+    robot, p, q, dq, tau, goal = _swinging_through_the_top()
     q1, dq1, ok, goal_time, _ = kernels.simulate_batch(
         p, q, dq, tau, duration=0.3, substep=0.03, integrator='dopri5',
         tolerance=1e-7, goal=goal, goal_dt=0.002)

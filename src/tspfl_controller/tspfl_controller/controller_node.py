@@ -72,7 +72,8 @@ from tspfl_controller.tracking import TrackingGains, tracking_control
 from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
+from tspfl_sim.spinning import (loop_node, run_node, serialized_codecs,
+                                spin_loop_and_rest, subscribe_loop)
 
 _G = TrackingGains()
 _R = ReplanSettings()
@@ -258,26 +259,15 @@ class ControllerNode(Node):
         # /joint_states in and /effort_command out as serialized messages
         # (tspfl_sim.joint_state_cdr), unless rclpy does not read or write
         # them so
-        self.state_reader = self.cmd_writer = None
-        if p['serialized_io']:
-            n = self.robot.n
-            reader = JointStateReader(self.names, n, n, n)
-            writer = JointStateWriter(self.act_names, effort=len(self.A))
-            if reader.check() and writer.check():
-                self.state_reader, self.cmd_writer = reader, writer
-            else:
-                self.get_logger().warning(
-                    'serialized_io: this RMW does not write JointState as '
-                    'expected: using plain messages')
+        n = self.robot.n
+        self.state_reader, self.cmd_writer = serialized_codecs(
+            self, p['serialized_io'], JointStateReader(self.names, n, n, n),
+            JointStateWriter(self.act_names, effort=len(self.A)))
         # the loop's callback on a small node of its own (tspfl_sim.spinning)
         self.loop = loop_node('controller_loop')
-        if self.state_reader is not None:
-            self.loop.create_subscription(JointState, 'joint_states',
-                                          self.on_joint_states_raw, reliable,
-                                          raw=True)
-        else:
-            self.loop.create_subscription(JointState, 'joint_states',
-                                          self.on_joint_states, reliable)
+        subscribe_loop(self.loop, JointState, 'joint_states', reliable,
+                       self.state_reader, self.on_joint_states_raw,
+                       self.on_joint_states)
         self.create_subscription(SwingUpPlan, 'plan', self.on_plan, latched)
         self.planner = self.create_client(PlanSwingUp, p['replan.service'])
         self.create_service(Trigger, '~/start', self.on_start)

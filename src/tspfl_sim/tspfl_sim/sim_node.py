@@ -62,7 +62,8 @@ from tspfl_sim.dynamics import NonFiniteStateError
 from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot, to_urdf
 from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import loop_node, run_node, spin_loop_and_rest
+from tspfl_sim.spinning import (loop_node, run_node, serialized_codecs,
+                                spin_loop_and_rest, subscribe_loop)
 from tspfl_sim.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
                                  Simulator, period_steps)
 
@@ -212,26 +213,16 @@ class SimNode(Node):
                                                 reliable)
         # /effort_command in and /joint_states out as serialized messages
         # (joint_state_cdr.py), unless rclpy does not read or write them so
-        self.js_writer = self.command_reader = None
-        if p['serialized_io']:
-            n, l = self.robot.n, len(self.checker.actuated_names)
-            writer = JointStateWriter(self.names, n, n, n)
-            reader = JointStateReader(self.checker.actuated_names, effort=l)
-            if writer.check() and reader.check():
-                self.js_writer, self.command_reader = writer, reader
-            else:
-                self.get_logger().warning(
-                    'serialized_io: this RMW does not write JointState as '
-                    'expected: using plain messages')
+        n, l = self.robot.n, len(self.checker.actuated_names)
+        self.command_reader, self.js_writer = serialized_codecs(
+            self, p['serialized_io'],
+            JointStateReader(self.checker.actuated_names, effort=l),
+            JointStateWriter(self.names, n, n, n))
         # the loop's callback on a small node of its own (spinning.py)
         self.loop = loop_node('sim_loop')
-        if self.command_reader is not None:
-            self.loop.create_subscription(JointState, 'effort_command',
-                                          self.on_command_raw, reliable,
-                                          raw=True)
-        else:
-            self.loop.create_subscription(JointState, 'effort_command',
-                                          self.on_command, reliable)
+        subscribe_loop(self.loop, JointState, 'effort_command', reliable,
+                       self.command_reader, self.on_command_raw,
+                       self.on_command)
         self.create_subscription(PointStamped, 'task_target',
                                  self.on_target, reliable)
         self.create_service(ResetSimulation, '~/reset', self.on_reset)

@@ -46,6 +46,29 @@ def loop_node(name: str, context=None) -> Node:
                     Parameter('use_sim_time', Parameter.Type.BOOL, False)])
 
 
+def serialized_codecs(node: Node, enabled: bool, reader, writer):
+    """(reader, writer) of the loop's serialized JointState I/O
+    (``joint_state_cdr``) when ``enabled`` and rclpy reads and writes
+    JointState as they do; else (None, None), said once."""
+    if not enabled:
+        return None, None
+    if reader.check() and writer.check():
+        return reader, writer
+    node.get_logger().warning('serialized_io: this RMW does not write '
+                              'JointState as expected: using plain messages')
+    return None, None
+
+
+def subscribe_loop(loop: Node, msg_type, topic: str, qos, reader, on_raw,
+                   on_message):
+    """The loop's one subscription: serialized into ``on_raw`` when there is
+    a ``reader``, else deserialized into ``on_message``."""
+    if reader is not None:
+        return loop.create_subscription(msg_type, topic, on_raw, qos,
+                                        raw=True)
+    return loop.create_subscription(msg_type, topic, on_message, qos)
+
+
 class LoopSpinner:
     """Waits on the subscriptions and timers of one node with a wait set
     built once, and calls their callbacks directly (no Task, no coroutine,
