@@ -60,6 +60,11 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     assert re.search(r'^re-plans:\s+\d+ received', out, re.M), out
     assert s['torque_within_limits'] and s['passive_torque_zero']
     assert 'all nodes stopped' in out
+    if robot == 'pa':
+        # the Acrobot's config re-plans: after its plan the chain falls, the
+        # controller asks /plan_swing_up from the actual state (without
+        # blocking its loop) and switches to the plan that comes back
+        assert s['replan_attempts'] >= 1 and s['replans'] >= 1, out
 
     # what the simulator actually published, judged here
     robot = Robot.from_pattern(pattern)

@@ -121,10 +121,16 @@ def test_serialized_io_gives_the_trajectory_of_plain_messages(launch):
     """The loop's topics taken and published serialized (the default) or as
     plain messages (serialized_io:=false in both nodes): the same states,
     bit for bit."""
-    a = record_lockstep_run(launch, seed=4, until_s=1.0)
-    b = record_lockstep_run(launch, seed=4, until_s=1.0, serialized=False)
+    a = record_lockstep_run(launch, seed=4, until_s=1.5)
+    b = record_lockstep_run(launch, seed=4, until_s=1.5, serialized=False)
     common = sorted(set(a) & set(b))
-    assert len(common) >= 0.8 * 500, (len(a), len(b), len(common))
+    # a fresh probe may match the simulator's writer only after the loop
+    # has started (discovery; lockstep runs ~2.5 x real time here); from
+    # then on it must hold the states: at least 400 (0.8 s at 500 Hz), and
+    # 90 % of those published after the first one both runs hold
+    later = [t for t in a if t >= common[0]] if common else []
+    assert len(common) >= 400 and len(common) >= 0.9 * len(later), (
+        len(a), len(b), len(common), common[:1])
     for t in common:
         assert a[t] == b[t], f'runs differ at t = {t * 1e-9:.3f} s'
     assert sum(any(a[t][2]) for t in common) > 0.5 * len(common)
