@@ -203,7 +203,15 @@ class SimNode(Node):
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.js_pub = self.create_publisher(JointState, 'joint_states', reliable)
+        # /joint_states keeps 1000 samples (2 s at 500 Hz) for slow reliable
+        # readers (the bringup's summary, a recorder, a viewer): in lockstep
+        # the loop runs faster than real time, and a keep-last writer drops
+        # what a reader has not acknowledged once its history is full (with
+        # depth 10 the bringup missed the few states in the goal region)
+        states_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE)
+        self.js_pub = self.create_publisher(JointState, 'joint_states',
+                                            states_qos)
         self.clock_pub = self.create_publisher(ClockMsg, 'clock', reliable)
         self.description_pub = self.create_publisher(String,
                                                      'robot_description',
