@@ -43,21 +43,17 @@ REPO = Path(__file__).resolve().parents[1]
 
 def role_pong(args):
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    rclpy.init()
-    node = Node('bench_pong')
-    pub = node.create_publisher(JointState, '/bench/pong', 10)
-    node.create_subscription(JointState, '/bench/ping', pub.publish, 10)
-    print('READY', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    from tspfl_sim.spinning import run_node
+
+    def pong():
+        node = Node('bench_pong')
+        pub = node.create_publisher(JointState, '/bench/pong', 10)
+        node.create_subscription(JointState, '/bench/ping', pub.publish, 10)
+        print('READY', flush=True)
+        return node
+    run_node('pong', pong, rclpy.spin)
 
 
 def role_ping(args):
@@ -100,41 +96,6 @@ def role_ping(args):
     print(f'PINGPONG {c1 - c0} {t1 - t0:.4f}', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
-
-
-def role_plan(args):
-    """Publish a short plan (the planner's search cut at --depth) on /plan."""
-    import numpy as np
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Header
-    from tspfl_msgs.msg import SwingUpPlan
-    from tspfl_planner.conversions import plan_to_msg
-    from tspfl_planner.planner_node import NODE_DEFAULTS
-    from tspfl_planner.planning import VerifyOptions, plan_swing_up
-    from tspfl_sim.model import Robot
-    robot = Robot.from_pattern(args.pattern)
-    opts = NODE_DEFAULTS.with_overrides(depth_limit=args.depth)
-    out = plan_swing_up(robot, np.zeros(robot.n), np.zeros(robot.n), opts,
-                        seed=1, verify=VerifyOptions(closed_loop=False))
-    msg = plan_to_msg(robot, out, seed=1, header=Header(frame_id='pivot'),
-                      verify_step=1e-3, segment_tolerance=5e-3)
-    rclpy.init()
-    node = Node('bench_plan')
-    pub = node.create_publisher(SwingUpPlan, 'plan', QoSProfile(
-        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        reliability=ReliabilityPolicy.RELIABLE))
-    pub.publish(msg)
-    print(f'PLAN {out.plan.duration:.3f}', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 # -- orchestration --------------------------------------------------------------
@@ -206,10 +167,14 @@ def closed_loop(args, logdir, config):
     procs = []
     statuses, compute = [], []
     try:
-        plan = Proc(me + ['--role', 'plan', '--pattern', args.pattern,
-                          '--depth', str(args.depth)], logdir / 'plan.log')
+        # the short plan: the tests' publisher (the planner's search cut at
+        # --depth, published on /plan transient-local)
+        plan = Proc([sys.executable,
+                     str(REPO / 'test' / 'helpers' / 'publish_plan.py'),
+                     '--pattern', args.pattern, '--depth', str(args.depth)],
+                    logdir / 'plan.log')
         procs.append(plan)
-        plan_duration = float(plan.wait_for('PLAN', 300).split()[1])
+        plan_duration = float(plan.wait_for('PUBLISHED', 300).split()[2])
         ros = ['--ros-args', '--params-file', str(config)]
         procs.append(Proc(['sim_node'] + ros + ['-p', 'sim:mode:=lockstep',
                                                 '-p', 'sim:status_period:=0.5'],
@@ -276,7 +241,7 @@ def closed_loop(args, logdir, config):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--role', choices=('pong', 'ping', 'plan'))
+    ap.add_argument('--role', choices=('pong', 'ping'))
     ap.add_argument('--robot', default='paaaa', help='config/<robot>.yaml')
     ap.add_argument('--duration', type=float, default=8.0,
                     help='s of wall time the closed loop is measured')
@@ -291,8 +256,6 @@ def main():
         return role_pong(args)
     if args.role == 'ping':
         return role_ping(args)
-    if args.role == 'plan':
-        return role_plan(args)
     config = REPO / 'config' / f'{args.robot}.yaml'
     import yaml
     pattern = yaml.safe_load(config.read_text())['/**']['ros__parameters'][

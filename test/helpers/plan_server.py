@@ -15,10 +15,10 @@ import math
 import _common  # noqa: F401  (sys.path)
 import rclpy
 from msg_samples import make_response
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from tspfl_msgs.srv import PlanSwingUp
+from tspfl_sim.spinning import run_node
 
 
 class TrivialPlanServer(Node):
@@ -43,15 +43,8 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('--service', default='/plan_swing_up')
     args = parser.parse_args()
-    rclpy.init()
-    node = TrivialPlanServer(args.service)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('plan_server', lambda: TrivialPlanServer(args.service),
+             rclpy.spin)
 
 
 if __name__ == '__main__':

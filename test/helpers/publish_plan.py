@@ -15,7 +15,6 @@ import argparse
 import _common  # noqa: F401  (sys.path)
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
@@ -25,6 +24,7 @@ from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.planner_node import NODE_DEFAULTS
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
 from tspfl_sim.model import Robot
+from tspfl_sim.spinning import run_node
 
 
 def make_plan_msg(pattern, torque_limit, depth, seed, stamp=None):
@@ -49,23 +49,20 @@ def main():
     ap.add_argument('--seed', type=int, default=1)
     args = ap.parse_args()
     msg = make_plan_msg(args.pattern, args.torque_limit, args.depth, args.seed)
-    rclpy.init()
-    node = Node('tspfl_test_plan_publisher')
-    pub = node.create_publisher(
-        SwingUpPlan, 'plan',
-        QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                   reliability=ReliabilityPolicy.RELIABLE))
-    pub.publish(msg)
-    pts = msg.joint_trajectory.points
-    t = pts[-1].time_from_start
-    print(f'PUBLISHED {len(pts)} {t.sec + 1e-9 * t.nanosec:.3f}', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    def publishing_node():
+        node = Node('tspfl_test_plan_publisher')
+        pub = node.create_publisher(
+            SwingUpPlan, 'plan',
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE))
+        pub.publish(msg)
+        pts = msg.joint_trajectory.points
+        t = pts[-1].time_from_start
+        print(f'PUBLISHED {len(pts)} {t.sec + 1e-9 * t.nanosec:.3f}',
+              flush=True)
+        return node
+    run_node('publish_plan', publishing_node, rclpy.spin)
 
 
 if __name__ == '__main__':

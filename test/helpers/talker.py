@@ -12,10 +12,10 @@ import argparse
 import _common  # noqa: F401  (sys.path)
 import rclpy
 from msg_samples import make_plan
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from tspfl_msgs.msg import SwingUpPlan
+from tspfl_sim.spinning import run_node
 
 
 class Talker(Node):
@@ -43,15 +43,8 @@ def main():
     parser.add_argument('--count', type=int, default=0, help='0 = publish until stopped')
     parser.add_argument('--durability', choices=['volatile', 'transient_local'], default='volatile')
     args = parser.parse_args()
-    rclpy.init()
-    node = Talker(args.topic, args.period, args.count, args.durability)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('talker', lambda: Talker(args.topic, args.period, args.count,
+                                      args.durability), rclpy.spin)
 
 
 if __name__ == '__main__':

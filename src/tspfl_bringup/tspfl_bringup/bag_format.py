@@ -85,20 +85,26 @@ def msg_file(type_name: str, suffix: str = '.msg') -> Path:
 _BOUND = re.compile(r'(<=\d+)?(\[[^\]]*\])?$')
 
 
-def _field_types(text: str, pkg: str) -> List[str]:
-    """The message types ('pkg/Type', as rosbag2 names them) of the fields
-    of one .msg text; constants and primitives left out."""
-    out = []
+def _field_type_names(text: str):
+    """The type of each field of one .msg text, in order, as written;
+    comments, blank lines and constants left out."""
     for line in text.splitlines():
         line = line.split('#', 1)[0].strip()
-        if not line:
-            continue
         parts = line.split(None, 1)
         if len(parts) < 2:
             continue
         ftype, rest = parts
-        if '=' in rest.split(None, 1)[0] or re.match(r'^[A-Z0-9_]+\s*=', rest):
+        if '=' in rest.split(None, 1)[0] or re.match(r'^[A-Za-z0-9_]+\s*=',
+                                                       rest):
             continue                                 # a constant
+        yield ftype
+
+
+def _field_types(text: str, pkg: str) -> List[str]:
+    """The message types ('pkg/Type', as rosbag2 names them) of the fields
+    of one .msg text; constants and primitives left out."""
+    out = []
+    for ftype in _field_type_names(text):
         base = _BOUND.sub('', ftype)
         base = re.sub(r'<=\d+$', '', base)           # bounded string
         if base in PRIMITIVES:
@@ -160,21 +166,10 @@ def stamp_offset(definition: str) -> Optional[int]:
     encapsulation header: offset 4, 4-byte aligned.
     """
     root = definition.split(f'\n{SEPARATOR}\n', 1)[0]
-    for line in root.splitlines():
-        line = line.split('#', 1)[0].strip()
-        if not line:
-            continue
-        parts = line.split(None, 1)
-        if len(parts) < 2:
-            continue
-        ftype, rest = parts
-        if re.match(r'^[A-Za-z0-9_]+\s*=', rest):
-            continue                                 # constants come first
-        if ftype in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header',
-                     'builtin_interfaces/Time', 'builtin_interfaces/msg/Time'):
-            return 4
-        return None
-    return None
+    first = next(_field_type_names(root), None)
+    return 4 if first in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header',
+                          'builtin_interfaces/Time',
+                          'builtin_interfaces/msg/Time') else None
 
 
 _LE, _BE = struct.Struct('<iI'), struct.Struct('>iI')
