@@ -24,12 +24,15 @@ def probe():
 
 
 def start_loop(launch, mode, *controller_params, plan_depth=10, plan_seed=1,
-               sim_params=()):
+               sim_params=(), before_controller=None):
     """sim, controller and a short plan (the planner's search cut at
-    ``plan_depth`` steps of 0.15 s) on /plan."""
+    ``plan_depth`` steps of 0.15 s) on /plan. ``before_controller(sim)`` runs
+    between the simulator's start and the controller's."""
     sim = launch.command(node_argv('tspfl_sim', 'sim_node', 'sim', f'mode:={mode}',
                                    *sim_params),
                          name='sim')
+    if before_controller:
+        before_controller(sim)
     ctl = launch.command(node_argv('tspfl_controller', 'controller_node', 'controller',
                                    'replan.enabled:=false', *controller_params),
                          name='controller')
@@ -80,15 +83,24 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
 
 def record_lockstep_run(launch, seed, until_s, serialized=True):
     """One lockstep run recorded by a fresh probe (nothing of an earlier
-    run can arrive in it); ``serialized``: the nodes' serialized_io."""
+    run can arrive in it); ``serialized``: the nodes' serialized_io. The
+    controller starts only once the probe has heard the simulator's first
+    state: in lockstep the simulator holds t = 0 until a controller answers,
+    so the probe is matched before the loop moves and misses nothing (CI
+    runs where it matched later lost the first 0.5 s of the run)."""
     from ros_probe import Probe
     from sensor_msgs.msg import JointState
     probe = Probe()
     io = [] if serialized else ['serialized_io:=false']
     try:
         box = probe.record('/joint_states', JointState)
+
+        def hear_first_state(sim):
+            probe.wait_for(lambda: box, 60, "the simulator's first state",
+                           on_timeout=sim.describe)
         sim, ctl, plan = start_loop(launch, 'lockstep', *io, plan_depth=8,
-                                    plan_seed=seed, sim_params=io)
+                                    plan_seed=seed, sim_params=io,
+                                    before_controller=hear_first_state)
         probe.wait_for(lambda: box and ns(box[-1].header.stamp) >= until_s * 1e9, 240,
                        f'{until_s} s of sim time',
                        on_timeout=lambda: sim.describe() + ctl.describe())
@@ -103,12 +115,13 @@ def record_lockstep_run(launch, seed, until_s, serialized=True):
 def test_lockstep_gives_the_same_trajectory_twice(launch):
     """Same seed, same plan, same controller: the simulator publishes the same
     states at the same stamps, bit for bit (compared wherever both runs'
-    recordings hold a stamp: a subscriber may miss messages, the loop not)."""
+    recordings hold a stamp)."""
     a = record_lockstep_run(launch, seed=3, until_s=2.0)
     b = record_lockstep_run(launch, seed=3, until_s=2.0)
     common = sorted(set(a) & set(b))
-    assert len(common) >= 0.8 * 1000, (len(a), len(b), len(common))
-    assert common[0] == 0
+    # 2 s at 500 Hz is 1001 states; a reader under load may still drop a few
+    assert common[0] == 0 and len(common) >= 0.95 * 1001, (
+        len(a), len(b), len(common))
     moved = 0
     for t in common:
         assert a[t] == b[t], f'runs differ at t = {t * 1e-9:.3f} s'
@@ -124,13 +137,8 @@ def test_serialized_io_gives_the_trajectory_of_plain_messages(launch):
     a = record_lockstep_run(launch, seed=4, until_s=1.5)
     b = record_lockstep_run(launch, seed=4, until_s=1.5, serialized=False)
     common = sorted(set(a) & set(b))
-    # a fresh probe may match the simulator's writer only after the loop
-    # has started (discovery; lockstep runs ~2.5 x real time here); from
-    # then on it must hold the states: at least 400 (0.8 s at 500 Hz), and
-    # 90 % of those published after the first one both runs hold
-    later = [t for t in a if t >= common[0]] if common else []
-    assert len(common) >= 400 and len(common) >= 0.9 * len(later), (
-        len(a), len(b), len(common), common[:1])
+    assert common[0] == 0 and len(common) >= 0.95 * 751, (
+        len(a), len(b), len(common))
     for t in common:
         assert a[t] == b[t], f'runs differ at t = {t * 1e-9:.3f} s'
     assert sum(any(a[t][2]) for t in common) > 0.5 * len(common)
