@@ -26,6 +26,13 @@ def qos(depth: int = 1000, latched: bool = False) -> QoSProfile:
                                   else DurabilityPolicy.VOLATILE))
 
 
+class Box(list):
+    """The messages kept of one topic; ``received`` counts every message
+    that came, also those dropped by ``keep`` (the list's length stops
+    growing at ``keep``: count new arrivals with ``received``)."""
+    received = 0
+
+
 class Probe:
     def __init__(self, name: str = 'tspfl_test_probe'):
         self.context = rclpy.Context()
@@ -33,7 +40,7 @@ class Probe:
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.messages = defaultdict(list)   # topic -> [msg, ...]
+        self.messages = defaultdict(Box)    # topic -> [msg, ...]
         self.publishers = {}
 
     def record(self, topic: str, msg_type, *, latched: bool = False,
@@ -42,6 +49,7 @@ class Probe:
         box = self.messages[topic]
 
         def on_msg(m):
+            box.received += 1
             box.append(m)
             if keep and len(box) > keep:
                 del box[0]

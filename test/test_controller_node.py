@@ -63,10 +63,12 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
         probe.wait_for(lambda: states and states[-1].mode == SAFE, 30,
                        'zero-torque mode', on_timeout=logs)
         assert 'stale joint states' in states[-1].status
-        n = len(commands)
-        probe.wait_for(lambda: len(commands) >= n + 3, 10,
+        # (counted by ``received``: the box's length stops at ``keep``; a
+        # wait on its length timed out once the box was full)
+        n = commands.received
+        probe.wait_for(lambda: commands.received >= n + 3, 10,
                        'zero commands while the joint states are stale')
-        assert all(not any(c.effort) for c in commands[n:])
+        assert all(not any(c.effort) for c in commands[-(commands.received - n):])
         assert all(not any(s.effort) for s in states if s.mode == SAFE)
     finally:
         sim.send_signal(signal.SIGCONT)

@@ -83,7 +83,7 @@ def test_lockstep_refuses_each_malformed_command_and_keeps_publishing(launch, pr
     for kind, names, efforts in bad + [('stamp', ACT, [0.1] * 4)]:
         stamp = 2_000_000 if kind != 'stamp' else 4_000_000  # a future state
         expected[kinds.index(kind)] += 1
-        before = len(js)
+        before = js.received
         pub.publish(command(names, efforts, stamp))
         probe.wait_for(lambda: status and list(status[-1].commands_refused) == expected,
                        20, f'the refusal ({kind}) on /sim/status',
@@ -91,7 +91,7 @@ def test_lockstep_refuses_each_malformed_command_and_keeps_publishing(launch, pr
                                           + sim.describe())
         assert status[-1].last_refusal.startswith(kind)
         # it keeps publishing (the waiting state, again) and did not step
-        probe.wait_for(lambda: len(js) > before, 10, 'more /joint_states')
+        probe.wait_for(lambda: js.received > before, 10, 'more /joint_states')
         assert newest() == 2_000_000
     assert status[-1].commands_accepted == 1
     # an answer to an older state is ignored, not refused
