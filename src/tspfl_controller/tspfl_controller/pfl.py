@@ -80,6 +80,7 @@ class PflMap:
     rank_ok: bool
     Jbar: np.ndarray
     X: Optional[np.ndarray] = None   # [K | k] = M11^-1 [M12 | h1 + phi1]
+    Mbar: Optional[np.ndarray] = None  # (l x l) M22 - M21 K of (2) after (6)
 
     @property
     def P(self) -> np.ndarray:
@@ -256,7 +257,7 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
                 return frozen_instance(
                     PflMap, robot=robot, Q=out[0], c=out[1], G=out[2],
                     g=out[3], task=ts, sigma_min=sigma_min, rank_ok=True,
-                    Jbar=Jbar, X=X)
+                    Jbar=Jbar, X=X, Mbar=Mbar)
             if lazy:
                 Gi = _gram_inverse(Jbar, damping)[0]
         Q = Jbar.T.dot(Gi)
@@ -297,7 +298,7 @@ def pfl_map(robot: Robot, q, dq, task: TaskSpace, *,
     return frozen_instance(PflMap, robot=robot, Q=Q, c=c, G=G, g=g, task=ts,
                            sigma_min=sigma_min,
                            rank_ok=sigma_min >= rank_threshold, Jbar=Jbar,
-                           X=X)
+                           X=X, Mbar=Mbar)
 
 
 # Theorem 2 with the null-space term of least |tau|, for every v.

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from typing import Sequence, Union
 
 import numpy as np
-import pinocchio as pin
 
 from tspfl_controller.pfl import pfl_map
 from tspfl_controller.task_space import TaskSpace, frozen_instance
@@ -130,15 +129,10 @@ class TrackingOutput:
     rank_ok: bool
 
 
-def _null_space_torque(robot: Robot, q, law, dr) -> np.ndarray:
+def _null_space_torque(law, dr) -> np.ndarray:
     """Mbar (I - Q Jbar) dr (l,): the torque that moving the null-space
-    reference of ``law`` by dr (l,) adds, at the law's state q."""
-    A = robot.actuated
-    MA = pin.crba(robot.model, robot.data, q).take(A, 0)   # M21 and M22 rows
-    Mbar = MA.take(A, 1)
-    if law.X is not None:           # X[:, :-1] = M11^-1 M12
-        Mbar = Mbar - MA.take(robot.passive, 1) @ law.X[:, :-1]
-    return Mbar @ (dr - law.Q @ (law.Jbar @ dr))
+    reference of ``law`` by dr (l,) adds, at the law's state."""
+    return law.Mbar @ (dr - law.Q @ (law.Jbar @ dr))
 
 
 def _error_and_v(task: TaskSpace, ref: Reference, y, dy, kp, kd):
@@ -189,8 +183,7 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
         # tau_d + law(v, ddq2_ref) - law(y_d'', q2_d''): see the docstring
         tau_a = ref.tau[act] + law.G @ (v - ref.ddy)
         if A.size > v.size:
-            tau_a = tau_a + _null_space_torque(robot, q, law,
-                                               ddq2_ref - ddq_ref)
+            tau_a = tau_a + _null_space_torque(law, ddq2_ref - ddq_ref)
     else:
         tau_a = law.torque(v)
     limits = robot.torque_limits[act]

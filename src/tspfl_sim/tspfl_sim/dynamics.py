@@ -123,18 +123,22 @@ def forward_dynamics(robot: Robot, q, dq, tau) -> np.ndarray:
 def rk4_step(robot: Robot, q, dq, tau, dt: float):
     """One classical 4th-order Runge-Kutta step with tau held (zero-order hold).
 
-    Returns (q, dq) after dt seconds.
+    Returns (q, dq) after dt seconds. (Written out: the stage slopes of q are
+    the stage velocities, so each stage is one pin.aba call and two updates;
+    this runs twice per control period in the simulator.)
     """
-    def f(qq, vv):
-        return vv, pin.aba(robot.model, robot.data, qq, vv, tau)
-
-    k1q, k1v = f(q, dq)
-    k2q, k2v = f(q + 0.5 * dt * k1q, dq + 0.5 * dt * k1v)
-    k3q, k3v = f(q + 0.5 * dt * k2q, dq + 0.5 * dt * k2v)
-    k4q, k4v = f(q + dt * k3q, dq + dt * k3v)
-    q_next = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
-    dq_next = dq + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    return q_next, dq_next
+    model, data, aba = robot.model, robot.data, pin.aba
+    h = 0.5 * dt
+    a1 = aba(model, data, q, dq, tau)
+    v2 = dq + h * a1
+    a2 = aba(model, data, q + h * dq, v2, tau)
+    v3 = dq + h * a2
+    a3 = aba(model, data, q + h * v2, v3, tau)
+    v4 = dq + dt * a3
+    a4 = aba(model, data, q + dt * v3, v4, tau)
+    s = dt / 6.0
+    return (q + s * (dq + 2 * v2 + 2 * v3 + v4),
+            dq + s * (a1 + 2 * a2 + 2 * a3 + a4))
 
 
 @dataclass
