@@ -54,13 +54,13 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 
 from tspfl_bringup import bag_format as bf
 from tspfl_bringup.bag_writer import BagWriteError, BagWriter
+from tspfl_sim.spinning import spin_until_shutdown
 
 #: topic -> (type, durability) of every topic of the suite
 SUITE_TOPICS = {
@@ -430,10 +430,7 @@ def main(argv=None) -> int:
         except (BagWriteError, ValueError) as exc:
             print(f'tspfl_record: ERROR: {exc}', file=sys.stderr, flush=True)
             return 2
-        try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+        spin_until_shutdown(rclpy.spin, node)
         code = node.finish()
     finally:
         if node is not None:

@@ -219,6 +219,20 @@ def spin_loop_and_rest(loop: Node, rest: Node, *,
         other.shutdown(timeout_sec=0.1)
 
 
+def spin_until_shutdown(spin, node) -> None:
+    """``spin(node)`` until Ctrl-C, SIGTERM or shutdown, which all end it
+    quietly: a signal shuts the context down, possibly while a callback
+    publishes or the executor builds its wait set, and rcl then raises
+    RCLError ("context is not valid"); any other error is raised."""
+    try:
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+
+
 def run_node(label: str, make_node, spin, close=None, args=None) -> None:
     """The main() of every tspfl node, in the Jazzy idiom: init, build the
     node, spin until Ctrl-C or shutdown, then destroy and shut down.
@@ -231,13 +245,7 @@ def run_node(label: str, make_node, spin, close=None, args=None) -> None:
     node = None
     try:
         node = make_node()
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # Ctrl-C shuts the context down, possibly while a callback publishes
-        if rclpy.ok():
-            raise
+        spin_until_shutdown(spin, node)
     except ValueError as exc:
         print(f'{label}: {exc}', flush=True)
         raise SystemExit(2)
