@@ -18,6 +18,11 @@ a bare rclpy ping-pong measured in the same run.
    cycle) and the controller's (ControllerState.compute_time: state in ->
    command out).
 3. ping-pong again (the machine is shared: two figures show the noise).
+4. in-process replay (skip with --no-replay): the simulator's command
+   callback and the controller's state callback called in turn in one
+   process on each other's serialized output, no DDS between them, back to
+   back and with 0.2 ms pauses between calls: what the nodes' own work
+   costs without the transport, hot and on a core left idle in between.
 
 Prints a table (with the load average at the start and the end: the
 machine may be shared) and the two targets of issue 5: faster than real
@@ -31,6 +36,7 @@ import argparse
 import os
 import random
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -96,6 +102,59 @@ def role_ping(args):
     print(f'PINGPONG {c1 - c0} {t1 - t0:.4f}', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
+
+
+def role_replay(args):
+    """The loop's two callbacks in one process, no DDS between them: the
+    simulator's command callback and the controller's state callback called
+    in turn on each other's serialized output (the publishers of the loop
+    topics replaced by a capture), for PAUSE_CASES: back to back, and with
+    a pause between calls (a core left idle, as in the loop while the other
+    process and DDS work). Prints 'REPLAY <pause s> <sim us> <ctl us>'
+    (medians per cycle)."""
+    import rclpy
+    sys.path.insert(0, str(REPO / 'test' / 'helpers'))
+    from publish_plan import make_plan_msg
+    from tspfl_controller import controller_node
+    from tspfl_sim import sim_node
+    rclpy.init(args=['--ros-args', '--params-file', args.config,
+                     '-p', 'controller:replan.enabled:=false',
+                     '-p', 'sim:mode:=lockstep'])
+    plan = make_plan_msg(args.pattern, args.torque_limit, args.depth, 1)
+    cycles = int(0.8 * args.depth * 0.15 / 2e-3)    # within the plan
+
+    class Capture:
+        def publish(self, raw):
+            self.last = raw
+    for pause in PAUSE_CASES * 2:
+        sim, ctl = sim_node.SimNode(), controller_node.ControllerNode()
+        sim.js_pub, ctl.cmd_pub = Capture(), Capture()
+        ctl.on_plan(plan)
+        sim.publish_state()
+        t_sim, t_ctl = [], []
+        for _ in range(cycles):
+            t0 = time.perf_counter()
+            ctl.on_joint_states_raw(sim.js_pub.last)
+            t1 = time.perf_counter()
+            if pause:
+                time.sleep(pause)
+            t2 = time.perf_counter()
+            sim.on_command_raw(ctl.cmd_pub.last)
+            t3 = time.perf_counter()
+            if pause:
+                time.sleep(pause)
+            t_ctl.append(t1 - t0)
+            t_sim.append(t3 - t2)
+        skip = cycles // 5                          # warm-up
+        print(f'REPLAY {pause} {1e6 * statistics.median(t_sim[skip:]):.1f} '
+              f'{1e6 * statistics.median(t_ctl[skip:]):.1f}', flush=True)
+        sim_node._close(sim)
+        controller_node._close(ctl)
+    rclpy.try_shutdown()
+
+
+#: pauses (s) between the replay's calls: none, and about a DDS hop
+PAUSE_CASES = (0.0, 2e-4)
 
 
 # -- orchestration --------------------------------------------------------------
@@ -239,9 +298,33 @@ def closed_loop(args, logdir, config):
                 physics_step=s1.physics_step, plan_duration=plan_duration)
 
 
+def replay(args, logdir, config):
+    """{pause: (sim us, controller us)} of role_replay (medians of two)."""
+    me = [sys.executable, str(Path(__file__).resolve())]
+    proc = Proc(me + ['--role', 'replay', '--config', str(config),
+                      '--pattern', args.pattern, '--depth', str(args.depth)],
+                logdir / 'replay.log')
+    try:
+        out = proc.wait_for('DONE', 600) and proc.output()
+    finally:
+        proc.stop()
+    got = {}
+    for line in out.splitlines():
+        if line.startswith('REPLAY '):
+            _, pause, sim_us, ctl_us = line.split()
+            got.setdefault(float(pause), []).append((float(sim_us),
+                                                     float(ctl_us)))
+    return {k: tuple(statistics.median(x) for x in zip(*v))
+            for k, v in got.items()}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--role', choices=('pong', 'ping'))
+    ap.add_argument('--role', choices=('pong', 'ping', 'replay'))
+    ap.add_argument('--config', help='(replay role) the params file')
+    ap.add_argument('--torque-limit', type=float, default=2.0)
+    ap.add_argument('--no-replay', action='store_true',
+                    help='skip the in-process replay of the two callbacks')
     ap.add_argument('--robot', default='paaaa', help='config/<robot>.yaml')
     ap.add_argument('--duration', type=float, default=8.0,
                     help='s of wall time the closed loop is measured')
@@ -256,6 +339,10 @@ def main():
         return role_pong(args)
     if args.role == 'ping':
         return role_ping(args)
+    if args.role == 'replay':
+        role_replay(args)
+        print('DONE', flush=True)
+        return 0
     config = REPO / 'config' / f'{args.robot}.yaml'
     import yaml
     pattern = yaml.safe_load(config.read_text())['/**']['ros__parameters'][
@@ -274,6 +361,7 @@ def main():
     print(f'  closed loop: {cl["cycles_per_s"]:.0f} cycles/s', flush=True)
     pp2 = pingpong(args, logdir, 'after')
     print(f'  ping-pong (after): {pp2:.0f} round trips/s', flush=True)
+    rep = {} if args.no_replay else replay(args, logdir, config)
     load1 = os.getloadavg()
     pp = (pp1 + pp2) / 2
     ratio = cl['cycles_per_s'] / pp
@@ -292,6 +380,11 @@ def main():
                                             f'({cl["ctl_samples"]} samples)'),
         ('cycle time, DDS round trip', f'{1e6 / cl["cycles_per_s"]:.0f} us, '
                                        f'{1e6 / pp:.0f} us'),
+    ] + [
+        (f'in-process replay, {"back to back" if not pause else f"{pause * 1e3:g} ms pauses"}',
+         f'sim {sim_us:.0f} us, controller {ctl_us:.0f} us per cycle')
+        for pause, (sim_us, ctl_us) in sorted(rep.items())
+    ] + [
         ('load average (1, 5, 15 min)', 'start ' + ' '.join(
             f'{x:.2f}' for x in load0) + ', end ' + ' '.join(
             f'{x:.2f}' for x in load1) + f' ({os.cpu_count()} CPUs)'),
