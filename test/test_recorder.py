@@ -283,6 +283,8 @@ def test_1khz_no_drops_and_sigterm_finishes(launch, tmp_path):
     received, saved, first, last, gaps = map(int, line.groups())
     # the helper published 3000 after the recorder matched: all are in the bag
     assert (received, saved, first, last, gaps) == (3000, 3000, 1, 3000, 0)
+    # said once, when the first message was in the bag (launchers wait for it)
+    assert out.count('tspfl_record: first message on /joint_states\n') == 1, out
     decoded, _ = read_with_rosbags(bag)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for _, m in decoded['/joint_states']]

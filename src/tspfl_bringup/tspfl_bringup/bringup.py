@@ -166,7 +166,7 @@ def main(argv=None) -> int:
               + ('' if args.verbose else f'; node logs in {log_dir}'),
               flush=True)
         from tspfl_bringup.run import ClosedLoopRun
-        run = ClosedLoopRun(config, args, children, cfg)
+        run = ClosedLoopRun(config, args, children, cfg, recorder=rec)
         summary = run.execute()
         code = 0 if summary.level_reached >= 1 else 1
     except _Interrupted as exc:

@@ -100,6 +100,10 @@ PARAMETERS = {
 
 _IGNORED = ('/rosout', '/parameter_events')
 
+#: printed (with the topic) when a topic's first message is in the bag
+FIRST_MESSAGE = 'tspfl_record: first message on'
+
+
 
 def default_output(suffix: str = '') -> Path:
     stamp = datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
@@ -326,6 +330,8 @@ class RecorderNode(Node):
             if channel.topic is None:
                 channel.topic = self.bag.add_topic(
                     channel.name, channel.type, self._offered_qos(channel))
+                # (a launcher waits for this line before it starts the run)
+                print(f'{FIRST_MESSAGE} {channel.name}', flush=True)
             self.bag.write(channel.topic, data, log_ns)
             if self.bag.checkpoint_due():
                 self._checkpoint()

@@ -115,6 +115,11 @@ class Recorder:
         except OSError:
             return ''
 
+    def has_first_message(self, topic: str) -> bool:
+        """Whether the recorder has said it holds a message of ``topic``."""
+        from tspfl_bringup.recorder import FIRST_MESSAGE
+        return f'{FIRST_MESSAGE} {topic}\n' in self.output()
+
     def wait_ready(self, timeout: float) -> bool:
         """Until the recorder has subscribed (it prints 'recording to'),
         exits, or ``timeout`` s pass."""

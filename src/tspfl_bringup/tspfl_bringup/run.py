@@ -31,8 +31,9 @@ def _t(stamp) -> float:
 
 class ClosedLoopRun:
 
-    def __init__(self, config, args, children, cfg):
+    def __init__(self, config, args, children, cfg, recorder=None):
         self.args, self.children = args, children
+        self.recorder = recorder
         self.context = rclpy.Context()
         rclpy.init(args=['--ros-args', '--params-file', str(config)]
                    + sum((['-p', p] for p in args.param), []),
@@ -135,6 +136,7 @@ class ClosedLoopRun:
                         'the controller (/controller_state)')
         self.spin_until(self.client.service_is_ready, a.startup_timeout,
                         'the planner (/plan_swing_up)')
+        self.wait_for_recorder()
         req = PlanSwingUp.Request()
         state = self.latest_state
         idx = [list(state.name).index(n) for n in self.robot.joint_names]
@@ -171,6 +173,24 @@ class ClosedLoopRun:
         self.spin_until(finished, a.timeout, 'the end of the run')
         self.wall_time = time.monotonic() - self.wall_start
         return self.summary()
+
+    def wait_for_recorder(self, timeout: float = 20.0) -> None:
+        """Until the recorder holds a /joint_states message: the simulator
+        repeats its t = 0 state until the plan arrives, so the bag then
+        has the run from its start (discovery can take seconds on a loaded
+        machine, longer than the planner). On timeout the run goes on,
+        said once."""
+        rec = self.recorder
+        if rec is None:
+            return
+        deadline = time.monotonic() + timeout
+        while not rec.has_first_message('/joint_states'):
+            if not rec.running() or time.monotonic() > deadline:
+                print('tspfl_bringup: the recorder has no /joint_states yet: '
+                      'the bag may miss the start of the run', flush=True)
+                return
+            self.check_children()
+            self.executor.spin_once(timeout_sec=0.05)
 
     # -- result -------------------------------------------------------------------
     def arrays(self):
