@@ -50,7 +50,11 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     while run.is_running() and time.monotonic() < deadline:
         probe.spin(0.1)
     assert not run.is_running(), run.describe()
-    probe.spin(0.5)
+    while True:                         # take what is still queued
+        n = js.received
+        probe.spin(1.0)
+        if js.received == n:
+            break
     out = run.output()
     assert run.popen.returncode == 0, run.describe() + _node_logs(tmp_path)
     s = json.loads(summary_path.read_text())
@@ -113,7 +117,12 @@ def test_ctrl_c_on_the_bringup_leaves_no_process_behind(launch, tmp_path):
     pids = [int(x) for x in m.groups()]
     assert all(_alive(p) for p in pids)
     run.wait_for_output(r'requesting a plan', timeout=240)
-    time.sleep(1.0)                     # the planner is searching now
+    planner_log = tmp_path / 'nodes' / 'planner.log'
+    deadline = time.monotonic() + 120
+    while 'planning from' not in (planner_log.read_text()
+                                  if planner_log.exists() else ''):
+        assert time.monotonic() < deadline, run.describe()
+        time.sleep(0.1)                 # until the planner is searching
     run.send_signal(signal.SIGINT)      # to the bringup's process group
     assert run.wait(timeout=60) == 130, run.describe()
     out = run.output()

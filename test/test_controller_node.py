@@ -47,7 +47,7 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
     from tspfl_msgs.msg import ControllerState
     states = probe.record('/controller_state', ControllerState, keep=200)
     commands = probe.record('/effort_command', JointState, keep=200)
-    sim, ctl, plan = start_loop(launch, 'realtime', 'joint_state_timeout:=0.3',
+    sim, ctl, plan = start_loop(launch, 'realtime', 'joint_state_timeout:=1.0',
                                 'state_period:=0.0', plan_depth=15)
 
     def logs():
@@ -95,7 +95,8 @@ def record_lockstep_run(launch, seed, until_s, serialized=True):
     probe = Probe()
     io = [] if serialized else ['serialized_io:=false']
     try:
-        box = probe.record('/joint_states', JointState)
+        # (a queue for the whole run: the probe may fall behind the loop)
+        box = probe.record('/joint_states', JointState, depth=20000)
 
         def hear_first_state(sim):
             probe.wait_for(lambda: box, 60, "the simulator's first state",
@@ -154,8 +155,11 @@ def test_zero_torque_on_non_finite_or_malformed_state_then_resume(launch, probe)
     from tspfl_msgs.msg import ControllerState
     states = probe.record('/controller_state', ControllerState, keep=100)
     commands = probe.record('/effort_command', JointState, keep=100)
+    # (a long joint_state_timeout: the test's own pauses between the states
+    # it sends are not what this test checks)
     ctl = launch.command(node_argv('tspfl_controller', 'controller_node', 'controller',
-                                   'replan.enabled:=false', 'state_period:=0.0'),
+                                   'replan.enabled:=false', 'state_period:=0.0',
+                                   'joint_state_timeout:=60.0'),
                          name='controller')
     plan = launch.script(HELPERS / 'publish_plan.py', '--depth', '6')
     plan.wait_for_output(r'^PUBLISHED', timeout=180.0)

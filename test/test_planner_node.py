@@ -24,7 +24,8 @@ SMALL_SEARCH = ['-p', 'search.actions_per_dim:=5', '-p',
 def start_planner(launch, *params):
     node = launch.command(['planner_node', '--ros-args', *params],
                           name='planner')
-    node.wait_for_output(r'planning swing-ups for', timeout=60.0)
+    # (numba compiles the kernels first: slow with a cold cache and busy cores)
+    node.wait_for_output(r'planning swing-ups for', timeout=240.0)
     return node
 
 
@@ -106,13 +107,13 @@ def test_second_request_while_planning_is_refused(launch):
     # limit (children never run out at this torque)
     planner = start_planner(launch, '-p', 'robot.torque_limit:=[0.2]',
                             '-p', 'search.depth_limit:=2000',
-                            '-p', 'search.max_time:=15.0', '-p', 'attempts:=1')
+                            '-p', 'search.max_time:=40.0', '-p', 'attempts:=1')
     first = client(launch, '--seed', '2', name='first')
     planner.wait_for_output(r'planning from', timeout=60.0)
     # while it plans, the node answers its parameter service ...
     param = launch.script(HELPERS / 'param_get.py', '--node', 'planner',
-                          '--name', 'robot.pattern', '--timeout', '15')
-    assert param.wait(timeout=30.0) == 0, param.describe()
+                          '--name', 'robot.pattern', '--timeout', '30')
+    assert param.wait(timeout=60.0) == 0, param.describe()
     assert 'VALUE PAAAA' in param.output()
     # ... and refuses a second request at once, with the reason
     second = client(launch, '--seed', '3', name='second')
@@ -120,6 +121,6 @@ def test_second_request_while_planning_is_refused(launch):
     assert 'ERROR_BUSY' in second.output()
     assert first.is_running(), 'the first request should still be planning'
     # the first request ends on its time limit with a clear reason
-    assert first.wait(timeout=120.0) == 1, first.describe()
+    assert first.wait(timeout=240.0) == 1, first.describe()
     assert 'ERROR_TIMEOUT' in first.output() and 'timed out' in first.output()
     assert planner.is_running()

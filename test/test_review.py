@@ -54,6 +54,7 @@ def real_run(ros_env, tmp_path_factory):
     assert f'recording to {bag}/' in out, out
     assert f'bag written: {bag}/' in out, out
     assert code in (0, 1), out          # 1: the short run did not reach the goal
+    assert 'the recorder has no /joint_states yet' not in out, out
     return {'bag': bag, 'out': out, 'base': base}
 
 

@@ -122,7 +122,7 @@ def test_realtime_reset_description_and_markers(launch, probe):
     from std_msgs.msg import String
     from tspfl_msgs.srv import ResetSimulation
     from visualization_msgs.msg import MarkerArray
-    js = probe.record('/joint_states', JointState, keep=50)
+    js = probe.record('/joint_states', JointState)   # (the reset state comes once)
     clock = probe.record('/clock', Clock, keep=50)
     urdf = probe.record('/robot_description', String, latched=True)
     markers = probe.record('/markers', MarkerArray, keep=5)

@@ -39,7 +39,10 @@ def main():
     args = ap.parse_args()
     rclpy.init()
     node = Node('tspfl_test_joint_state_pub')
-    reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+    # the whole run stays in the writer's history: a reader that matched
+    # a moment late still gets every message by reliable repair
+    reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                          depth=max(10, args.count),
                           reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, args.topic, reliable)
     if args.urdf:

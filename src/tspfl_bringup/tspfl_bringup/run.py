@@ -49,7 +49,9 @@ class ClosedLoopRun:
                                 if k in GoalSpec.__dataclass_fields__})
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        # (a deep queue: lockstep runs faster than real time and this node
+        # takes one message per spin)
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                               reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                              reliability=ReliabilityPolicy.RELIABLE,
