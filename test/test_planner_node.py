@@ -104,9 +104,10 @@ def test_bad_requests_are_answered_and_node_keeps_serving(launch):
 
 def test_second_request_while_planning_is_refused(launch):
     # 0.2 N m cannot swing the chain up: the search runs until its time
-    # limit (children never run out at this torque)
+    # limit (children never run out at this torque, and a depth takes a few
+    # ms: 2000 depths took less than 40 s)
     planner = start_planner(launch, '-p', 'robot.torque_limit:=[0.2]',
-                            '-p', 'search.depth_limit:=2000',
+                            '-p', 'search.depth_limit:=20000',
                             '-p', 'search.max_time:=40.0', '-p', 'attempts:=1')
     first = client(launch, '--seed', '2', name='first')
     planner.wait_for_output(r'planning from', timeout=60.0)
