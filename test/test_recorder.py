@@ -211,6 +211,36 @@ def test_writer_bag_reads_with_own_schemas_and_counts_agree(tmp_path):
         assert c['/joint_states'] == n
 
 
+def test_write_error_before_a_new_topic_was_saved_leaves_a_readable_bag(tmp_path):
+    """A write error at the first checkpoint after a topic was added: the
+    bag is that of the checkpoint before, without the new topic (a CI run's
+    bag named it in metadata.yaml with no schema in the file)."""
+    import errno
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    from tspfl_bringup.bag_writer import BagWriteError, BagWriter
+    bag = tmp_path / 'cut'
+    w = BagWriter(bag, flush_period=1e-6)
+    desc = w.add_topic('/robot_description', 'std_msgs/msg/String',
+                       qos_reliable('transient_local'))
+    w.write(desc, serialize_message(String(data='<robot name="r"/>')), 1_000)
+    w.checkpoint()
+    js = w.add_topic('/joint_states', JS, qos_reliable())
+    w.write(js, serialize_message(_js(0)), 2_000)
+
+    def full(tail):
+        raise OSError(errno.EFBIG, 'File too large')
+    w._file.checkpoint = full
+    with pytest.raises(BagWriteError, match='file too large'):
+        w.checkpoint()
+    decoded, types = read_with_rosbags(bag)
+    assert types == {'/robot_description': 'std_msgs/msg/String'}
+    assert len(decoded['/robot_description']) == 1
+    info, counts = metadata_counts(bag)
+    assert counts == {'/robot_description': 1}
+    assert info['custom_data'] == {'tspfl.recorder': 'failed'}
+
+
 def test_reader_reads_a_cut_off_file_up_to_the_cut(tmp_path):
     from rclpy.serialization import serialize_message
     from tspfl_bringup.bag_reader import read_bag

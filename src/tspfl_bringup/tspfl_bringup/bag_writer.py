@@ -223,6 +223,7 @@ class BagWriter:
         self.error: Optional[str] = None
         self.stats = CheckpointStats()
         self._saved_topics = 0
+        self._saved_names = set()      # topics in the last checkpoint
         self._last_checkpoint = time.monotonic()
         self.checkpoint(force=True)     # a valid, empty bag from the start
 
@@ -319,6 +320,7 @@ class BagWriter:
             self._fail(exc)
         for t in self.topics.values():
             t.saved = counts[t.name]
+        self._saved_names = set(counts)
         self._saved_span = span
         self._saved_topics = len(self.topics)
         now = time.monotonic()
@@ -346,10 +348,14 @@ class BagWriter:
                       f'holds ({saved} message{"" if saved == 1 else "s"})')
         self.state = 'failed'
         try:
-            # metadata.yaml of the last checkpoint stays; mark it
+            # metadata.yaml of the last checkpoint stays; mark it. Only the
+            # topics that checkpoint wrote: a topic added since has no
+            # schema or channel in the file on disk
             self._write_metadata(self._info(
                 self._saved_span, {t.name: t.saved
-                                   for t in self.topics.values()}, 'failed'))
+                                   for t in self.topics.values()
+                                   if t.name in self._saved_names},
+                'failed'))
         except OSError:
             pass
         self._file.close()
