@@ -222,7 +222,6 @@ class BagWriter:
         self.state = 'recording'
         self.error: Optional[str] = None
         self.stats = CheckpointStats()
-        self._saved_topics = 0
         self._saved_names = set()      # topics in the last checkpoint
         self._last_checkpoint = time.monotonic()
         self.checkpoint(force=True)     # a valid, empty bag from the start
@@ -280,7 +279,7 @@ class BagWriter:
                 and time.monotonic() - self._last_checkpoint
                 >= self.flush_period
                 and (self._span.count != self._saved_span.count
-                     or len(self.topics) != self._saved_topics))
+                     or len(self.topics) != len(self._saved_names)))
 
     def _info(self, span: _Span, counts: Dict[str, int], state: str) -> dict:
         return bf.bag_metadata(
@@ -296,7 +295,7 @@ class BagWriter:
         module docstring). Raises BagWriteError (and stops the bag)."""
         self._check_open()
         if not force and not (self._span.count != self._saved_span.count
-                              or len(self.topics) != self._saved_topics):
+                              or len(self.topics) != len(self._saved_names)):
             return
         t0 = time.monotonic()
         counts = {name: t.count for name, t in self.topics.items()}
@@ -322,7 +321,6 @@ class BagWriter:
             t.saved = counts[t.name]
         self._saved_names = set(counts)
         self._saved_span = span
-        self._saved_topics = len(self.topics)
         now = time.monotonic()
         self._last_checkpoint = now
         self.stats.checkpoints += 1

@@ -104,7 +104,6 @@ _IGNORED = ('/rosout', '/parameter_events')
 FIRST_MESSAGE = 'tspfl_record: first message on'
 
 
-
 def default_output(suffix: str = '') -> Path:
     stamp = datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
     return Path('bags') / (stamp + (f'_{suffix}' if suffix else ''))
