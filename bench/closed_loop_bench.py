@@ -116,12 +116,13 @@ def role_replay(args):
     sys.path.insert(0, str(REPO / 'test' / 'helpers'))
     from publish_plan import make_plan_msg
     from tspfl_controller import controller_node
+    from tspfl_controller.plan_msgs import seconds
     from tspfl_sim import sim_node
     rclpy.init(args=['--ros-args', '--params-file', args.config,
                      '-p', 'controller:replan.enabled:=false',
                      '-p', 'sim:mode:=lockstep'])
     plan = make_plan_msg(args.pattern, args.torque_limit, args.depth, 1)
-    cycles = int(0.8 * args.depth * 0.15 / 2e-3)    # within the plan
+    plan_s = seconds(plan.joint_trajectory.points[-1].time_from_start)
 
     class Capture:
         def publish(self, raw):
@@ -129,6 +130,8 @@ def role_replay(args):
     for pause in PAUSE_CASES * 2:
         sim, ctl = sim_node.SimNode(), controller_node.ControllerNode()
         sim.js_pub, ctl.cmd_pub = Capture(), Capture()
+        # cycles within the plan (tracking, not holding its end)
+        cycles = int(0.8 * plan_s / sim.params['publish_period'])
         ctl.on_plan(plan)
         sim.publish_state()
         t_sim, t_ctl = [], []

@@ -32,6 +32,10 @@ class Box(list):
     growing at ``keep``: count new arrivals with ``received``)."""
     received = 0
 
+    def since(self, mark: int) -> list:
+        """The kept messages that arrived after ``received`` was ``mark``."""
+        return self[max(0, len(self) - (self.received - mark)):]
+
 
 class Probe:
     def __init__(self, name: str = 'tspfl_test_probe'):

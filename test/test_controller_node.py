@@ -68,7 +68,7 @@ def test_zero_torque_on_stale_joint_states_then_resume(launch, probe):
         n = commands.received
         probe.wait_for(lambda: commands.received >= n + 3, 10,
                        'zero commands while the joint states are stale')
-        assert all(not any(c.effort) for c in commands[-(commands.received - n):])
+        assert all(not any(c.effort) for c in commands.since(n))
         assert all(not any(s.effort) for s in states if s.mode == SAFE)
     finally:
         sim.send_signal(signal.SIGCONT)
