@@ -68,6 +68,11 @@ planner:
     verify.gains.kd: 20.0                 # 1/s, PD on y
     verify.gains.kp_joint: 100.0          # 1/s^2, null-space PD toward the planned actuated joints
     verify.gains.kd_joint: 20.0           # 1/s, null-space PD toward the planned actuated joints
+    feedback.enabled: true                # design each plan's own feedback: a time-varying LQR on the whole state (check (b) and the controller use it along the plan instead of PD on y)
+    feedback.q_weight: 10.0               # 1/rad^2, LQR cost of joint-angle error
+    feedback.dq_weight: 1.0               # s^2/rad^2, LQR cost of joint-rate error
+    feedback.torque_weight: 1.0           # 1/(N m)^2, LQR cost of the torque the feedback adds
+    feedback.regularization: 1.0e-06      # LQR cost of the task acceleration itself
 
 sim:
   ros__parameters:
@@ -98,6 +103,7 @@ controller:
     gains.kp_joint: 100.0         # 1/s^2, null-space PD toward the planned actuated joints
     gains.kd_joint: 20.0          # 1/s
     gains.feedforward: true       # add the plan's torque
+    gains.plan_feedback: true     # along a plan with feedback gains, v = y_d'' - K (x - x_d) instead of PD on y
     gains.damping: 0.0001         # damped pseudo-inverse of Jbar near rank loss
     gains.rank_threshold: 1.0e-06 # sigma_min(Jbar) below this counts as rank loss
     safety.rank_grace: 0.1        # s of sim time with rank loss before zero torque

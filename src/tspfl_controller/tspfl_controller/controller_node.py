@@ -103,6 +103,9 @@ PARAMETERS = {
                                     "plan's actuated joints"),
     'gains.feedforward': (_G.feedforward, "add the plan's torque as "
                                           'feed-forward'),
+    'gains.plan_feedback': (_G.plan_feedback, "along a plan that carries "
+                            'feedback gains (a time-varying LQR the planner '
+                            'designed), use them for v instead of PD on y'),
     'gains.damping': (_G.damping, 'lambda of the damped pseudo-inverse of '
                                   'Jbar near rank loss (units of Jbar)'),
     'gains.rank_threshold': (_G.rank_threshold, 'units of Jbar: '
@@ -201,6 +204,7 @@ class ControllerNode(Node):
             kp_joint=float(p['gains.kp_joint']),
             kd_joint=float(p['gains.kd_joint']),
             feedforward=bool(p['gains.feedforward']),
+            plan_feedback=bool(p['gains.plan_feedback']),
             damping=float(p['gains.damping']),
             rank_threshold=float(p['gains.rank_threshold']))
         self.replan_settings = ReplanSettings(

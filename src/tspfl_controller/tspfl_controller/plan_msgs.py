@@ -10,6 +10,7 @@ the controller was configured with. Anything inconsistent raises
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Tuple
 
@@ -67,6 +68,26 @@ def _rows(points, field: str, width: int, what: str) -> np.ndarray:
     return out
 
 
+def _feedback(msg, p: int, n: int, order):
+    """(gains (k, p, 2n) in the robot's joint order, period s), or (None,
+    0.0) for a plan without feedback."""
+    K = np.asarray(msg.feedback_gains, dtype=float)
+    period = float(msg.feedback_period)
+    if K.size == 0:
+        return None, 0.0
+    if not (math.isfinite(period) and period > 0.0):
+        raise PlanError(f'feedback_period: must be > 0 with feedback_gains, '
+                        f'got {period}')
+    if K.size % (p * 2 * n):
+        raise PlanError(f'feedback_gains: {K.size} values are not a whole '
+                        f'number of {p} x {2 * n} gains')
+    if not np.all(np.isfinite(K)):
+        raise PlanError('feedback_gains: holds NaN or inf')
+    K = K.reshape(-1, p, 2 * n)
+    cols = list(order) + [n + i for i in order]
+    return K[:, :, cols], period
+
+
 def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
     """The plan as a ReferenceTrajectory in the robot's joint order."""
     if msg.joint_pattern.upper() != robot.pattern:
@@ -113,10 +134,12 @@ def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
         t = np.array([0.0, 1e-9])
         cols = {k: np.repeat(v, 2, 0) for k, v in cols.items()}
         task_rows = {k: np.repeat(v, 2, 0) for k, v in task_rows.items()}
+    gains, period = _feedback(msg, p, n, order)
     traj = ReferenceTrajectory(
         t=t - t[0], y=task_rows['y'], dy=task_rows['y_dot'],
         ddy=task_rows['y_ddot'], q=cols['positions'], dq=cols['velocities'],
-        ddq=cols['accelerations'], tau=cols['effort'])
+        ddq=cols['accelerations'], tau=cols['effort'],
+        feedback_gains=gains, feedback_period=period)
     return TrackedPlan(trajectory=traj, task=ts.task_space,
                        coordinate_names=tuple(ts.coordinate_names),
                        coordinate_units=tuple(ts.coordinate_units),

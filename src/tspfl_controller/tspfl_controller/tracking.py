@@ -12,6 +12,12 @@ tau = tau_d + [law(v, q2''ref) - law(y_d'', q2_d'')], both at the actual
 state, which keeps the plan's torque where the model's terms disagree.
 Torques are clipped to the limits (saturation reported).
 
+A plan may carry its own feedback (``ReferenceTrajectory.feedback_gains``,
+designed by the planner: tspfl_planner/feedback.py): a gain K (p x 2n) per
+control period, and along the plan v = y_d'' - K [q - q_d; q' - q_d'] takes
+the place of the PD on y (which then only holds the last target after the
+plan's end). ``TrackingGains.plan_feedback=False`` ignores such gains.
+
 Both laws in that bracket share the state, so they share Jbar, its
 pseudo-inverse Q and the map tau(v) = G v + g; they differ only in v and in
 the null-space reference. With Mbar = M22 - M21 M11^-1 M12 (the actuated
@@ -27,7 +33,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field
-from typing import Sequence, Union
+from typing import Optional, Sequence, Union
 
 import numpy as np
 
@@ -47,6 +53,7 @@ class TrackingGains:
     feedforward: bool = True   # add the plan's torque explicitly
     damping: float = 1e-4   # damped pseudo-inverse lambda near rank loss
     rank_threshold: float = 1e-6
+    plan_feedback: bool = True  # use the plan's feedback gains if it has any
 
 
 @dataclass(frozen=True)
@@ -60,12 +67,15 @@ class Reference:
     dq: np.ndarray
     ddq: np.ndarray
     tau: np.ndarray
+    K: Optional[np.ndarray] = None   # (p, 2n) the plan's feedback gain, if any
 
 
 @dataclass
 class ReferenceTrajectory:
     """A sampled plan to track: times (k,) s; task y, y', y'' (k, p); joints
-    q, q', q'' (k, n); torque tau (k, n) held from t[i] to t[i+1]."""
+    q, q', q'' (k, n); torque tau (k, n) held from t[i] to t[i+1]; optional
+    feedback gains (j, p, 2n), gain i held from i * feedback_period s
+    (units: those of y'' per rad and per rad/s)."""
     t: np.ndarray
     y: np.ndarray
     dy: np.ndarray
@@ -74,6 +84,8 @@ class ReferenceTrajectory:
     dq: np.ndarray
     ddq: np.ndarray
     tau: np.ndarray
+    feedback_gains: Optional[np.ndarray] = None
+    feedback_period: float = 0.0
     # (k, 3p + 3n) [y | dy | ddy | q | dq | ddq] and t as a list, built on
     # the first at(): one interpolation per sample instead of six
     _stack: np.ndarray = field(default=None, init=False, repr=False,
@@ -111,9 +123,14 @@ class ReferenceTrajectory:
         a = min(max((time - times[i]) / (times[i + 1] - times[i]), 0.0), 1.0)
         x = (1.0 - a) * self._stack[i] + a * self._stack[i + 1]
         p, n = self.y.shape[1], self.q.shape[1]
+        K = None
+        if self.feedback_gains is not None:
+            # held per period; the same 1 ns rule as for the samples
+            j = int((max(time, 0.0) + 1e-9) / self.feedback_period)
+            K = self.feedback_gains[min(j, len(self.feedback_gains) - 1)]
         return Reference(x[:p], x[p:2 * p], x[2 * p:3 * p],
                          x[3 * p:3 * p + n], x[3 * p + n:3 * p + 2 * n],
-                         x[3 * p + 2 * n:], self.tau[i])
+                         x[3 * p + 2 * n:], self.tau[i], K)
 
 
 @dataclass(frozen=True)
@@ -179,6 +196,9 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
     ts = law.task
     kp, kd = _gain_arrays(gains)
     error, v = _error_and_v(task, ref, ts.y, ts.dy, kp, kd)
+    if ref.K is not None and gains.plan_feedback:
+        n = robot.n
+        v = ref.ddy - (ref.K[:, :n] @ (q - ref.q) + ref.K[:, n:] @ (dq - ref.dq))
     if gains.feedforward:
         # tau_d + law(v, ddq2_ref) - law(y_d'', q2_d''): see the docstring
         tau_a = ref.tau[act] + law.G @ (v - ref.ddy)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import array
+
 import numpy as np
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -51,6 +53,10 @@ def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
         ts.points.append(TaskSpacePoint(
             y=tr.y[k].tolist(), y_dot=tr.dy[k].tolist(),
             y_ddot=tr.ddy[k].tolist(), time_from_start=stamp))
+    if tr.feedback_gains is not None:
+        msg.feedback_period = float(tr.feedback_period)
+        # (an array.array is taken as is; a list is checked value by value)
+        msg.feedback_gains = array.array('d', tr.feedback_gains.ravel())
     p = kernels.chain_params(robot)
     yq, _, _, _ = kernels.point_polar_batch(p, res.q[-1:], res.dq[-1:], 'com',
                                             ('angle', 'radius'))

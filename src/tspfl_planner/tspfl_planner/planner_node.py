@@ -27,6 +27,7 @@ from tspfl_msgs.srv import PlanSwingUp
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
 from tspfl_planner.conversions import plan_to_msg
+from tspfl_planner.feedback import FeedbackOptions
 from tspfl_planner.goals import GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
@@ -92,6 +93,17 @@ VERIFY_DESCRIPTIONS = {
     'control_period': 's, tracking-law period in the closed-loop check',
     'hold': 's, time after the plan kept in the closed-loop check',
 }
+FEEDBACK_DESCRIPTIONS = {
+    'enabled': "design each plan's own feedback, a time-varying LQR on the "
+               'whole state (used by the closed-loop check and the '
+               'controller instead of PD on y along the plan)',
+    'q_weight': '1/rad^2, LQR cost of joint-angle error',
+    'dq_weight': 's^2/rad^2, LQR cost of joint-rate error',
+    'torque_weight': '1/(N m)^2, LQR cost of the torque the feedback adds',
+    'regularization': 'LQR cost of the task acceleration itself (keeps the '
+                      'problem well posed where torque costs nothing)',
+}
+
 GAIN_DESCRIPTIONS = {
     'kp': '1/s^2, PD on the task coordinates y (closed-loop check)',
     'kd': '1/s, PD on y',
@@ -158,8 +170,12 @@ class PlannerNode(Node):
         opts = NODE_DEFAULTS.with_overrides(goal=goal, **search).validate()
         gains = TrackingGains(**self._declare_group(
             'verify.gains', TrackingGains(), GAIN_DESCRIPTIONS))
-        verify = VerifyOptions(gains=gains, **self._declare_group(
-            'verify', VerifyOptions(), VERIFY_DESCRIPTIONS))
+        feedback = FeedbackOptions(**self._declare_group(
+            'feedback', FeedbackOptions(), FEEDBACK_DESCRIPTIONS)).validate()
+        verify = VerifyOptions(gains=gains, feedback=feedback,
+                               **self._declare_group(
+                                   'verify', VerifyOptions(),
+                                   VERIFY_DESCRIPTIONS))
         return opts, verify
 
     def _warm_up(self):

@@ -11,6 +11,7 @@ import numpy as np
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
@@ -38,6 +39,9 @@ class VerifyOptions:
     control_period: float = 2e-3      # s, tracking law rate in check (b)
     hold: float = 0.5                 # s after the plan, holding its target
     gains: TrackingGains = field(default_factory=TrackingGains)
+    # the plan's own feedback (feedback.py), designed once (a) has passed:
+    # check (b) and the controller use it
+    feedback: FeedbackOptions = field(default_factory=FeedbackOptions)
 
 
 @dataclass
@@ -125,6 +129,8 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
         return done(False, ERROR_VERIFICATION_FAILED,
                     f'{result.message}, but segment check failed: '
                     f'{seg.message}', segments=seg)
+    if verify.feedback.enabled:
+        add_feedback(robot, plan, verify, params)
     if not verify.closed_loop:
         return done(True, ERROR_NONE, f'{result.message}; {seg.message}; '
                     f'closed-loop check not run', segments=seg)
@@ -143,3 +149,14 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
                 f'{result.message}; segments verified; closed loop reached '
                 f'level {cl.level} at t = {cl.time_reached:.2f} s',
                 segments=seg, closed_loop=cl)
+
+
+def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
+                 params=None) -> None:
+    """Design the plan's feedback gains (one per ``verify.control_period``)
+    and attach them to its trajectory."""
+    traj = plan.trajectory
+    traj.feedback_gains = design_feedback(
+        robot, traj, plan.task, verify.gains, period=verify.control_period,
+        physics_step=verify.fine_step, options=verify.feedback, params=params)
+    traj.feedback_period = verify.control_period

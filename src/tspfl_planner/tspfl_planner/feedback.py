@@ -1,0 +1,199 @@
+"""Time-varying LQR feedback along a plan, designed by the planner (no rclpy).
+
+Tracking a plan with PD on y alone leaves the system's other 2n - p state
+dimensions without feedback (the passive joints above all: PAPAA has two
+and a one-dimensional null space, PAPAP three and none), and in this
+chaotic system they drift off the plan within a second or two (README,
+"Why PAPAA loses tracking"). So the planner also designs, for each plan,
+the task acceleration's feedback on the whole state:
+
+    v = y_d'' - K_k [q - q_d; q' - q_d']       (k: the control period)
+
+and the task-space PFL law turns v into torque as before (the null-space
+PD toward the planned actuated joints stays). K_k is the discrete-time LQR
+gain of the tracking law's closed loop linearized along the plan at the
+controller's period, the torque held over a period and integrated with RK4
+at the physics step, as the controller and the plan's closed-loop check
+run it:
+
+    dx_(k+1) = A_k dx_k + B_k dv_k,   cost  sum dx' Q dx + dv' R_k dv,
+    Q = diag(q_weight, dq_weight),    R_k = torque_weight G_k' G_k + eps I
+
+(G_k: the actuated torque per unit of v at the plan's state, so R_k charges
+torque, N m, not task acceleration), by the backward Riccati recursion from
+S_N = Q. A_k and B_k are central differences of that period map, computed
+for all periods at once with the closed-form batch kernels (kernels.py,
+tested against Pinocchio); the plan's check (b) then simulates the result
+with Pinocchio, so a wrong gain shows up there as a failed check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tspfl_controller.tracking import ReferenceTrajectory, TrackingGains
+from tspfl_planner import kernels
+from tspfl_planner.search import PLANNING_TASKS
+
+#: central-difference step (rad, rad/s and task acceleration units)
+_EPS = 1e-6
+#: control periods linearized per batch (keeps the arrays to ~100 MB)
+_CHUNK = 400
+
+
+@dataclass(frozen=True)
+class FeedbackOptions:
+    enabled: bool = True        # design the gains (False: PD on y only)
+    q_weight: float = 10.0      # 1/rad^2, LQR state cost on joint angles
+    dq_weight: float = 1.0      # s^2/rad^2, on joint rates
+    torque_weight: float = 1.0  # 1/(N m)^2, on the torque the feedback adds
+    regularization: float = 1e-6  # on v itself, keeps R_k invertible
+
+    def validate(self) -> 'FeedbackOptions':
+        for name in ('q_weight', 'dq_weight', 'torque_weight',
+                     'regularization'):
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x)
+                    and x >= 0.0):
+                raise ValueError(f'feedback.{name}: must be finite and '
+                                 f'>= 0, got {x!r}')
+        if self.q_weight + self.dq_weight <= 0.0:
+            raise ValueError('feedback.q_weight, feedback.dq_weight: at '
+                             'least one must be > 0')
+        if self.torque_weight + self.regularization <= 0.0:
+            raise ValueError('feedback.torque_weight, '
+                             'feedback.regularization: at least one must '
+                             'be > 0')
+        return self
+
+
+def design_feedback(robot, traj: ReferenceTrajectory, task: str,
+                    gains: TrackingGains, *, period: float,
+                    physics_step: float, options: FeedbackOptions =
+                    FeedbackOptions(), params=None) -> np.ndarray:
+    """K (k, p, 2n), one gain per control period of the plan: K[i] holds
+    from i * period. ``task`` is a key of PLANNING_TASKS; ``gains`` the
+    tracking law's (its null-space PD, damping and feed-forward)."""
+    options.validate()
+    p = params or kernels.chain_params(robot)
+    steps = max(1, int(round(period / physics_step)))
+    count = max(1, int(math.ceil(traj.duration / period - 1e-9)))
+    refs = [traj.at(i * period) for i in range(count)]
+    ref = {name: np.array([getattr(r, name) for r in refs])
+           for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
+    n, dim = robot.n, ref['y'].shape[1]
+    A = np.empty((count, 2 * n, 2 * n))
+    B = np.empty((count, 2 * n, dim))
+    G = np.empty((count, robot.actuated.size, dim))
+    for start in range(0, count, _CHUNK):
+        part = slice(start, min(start + _CHUNK, count))
+        A[part], B[part], G[part] = _linearize(
+            p, task, {k: v[part] for k, v in ref.items()}, gains,
+            period / steps, steps)
+    Q = np.diag([options.q_weight] * n + [options.dq_weight] * n)
+    reg = options.regularization * np.eye(dim)
+    S = Q.copy()
+    K = np.empty((count, dim, 2 * n))
+    for k in range(count - 1, -1, -1):
+        Ak, Bk = A[k], B[k]
+        R = options.torque_weight * (G[k].T @ G[k]) + reg
+        SB = S @ Bk
+        K[k] = np.linalg.solve(R + Bk.T @ SB, SB.T @ Ak)
+        S = Q + Ak.T @ S @ (Ak - Bk @ K[k])
+        S = 0.5 * (S + S.T)
+    return K
+
+
+def _linearize(p, task, ref, gains, h, steps):
+    """(A, B, G) of the period map at each reference state of ``ref``."""
+    count, n = ref['q'].shape
+    dim = ref['y'].shape[1]
+    x0 = np.hstack([ref['q'], ref['dq']])
+    # rows: the nominal state, then +-eps on each state coordinate, then
+    # +-eps on each task acceleration (the nominal state)
+    width = 1 + 4 * n + 2 * dim
+    X = np.repeat(x0[:, None], width, 1)
+    dv = np.zeros((count, width, dim))
+    for i in range(2 * n):
+        X[:, 1 + 2 * i, i] += _EPS
+        X[:, 2 + 2 * i, i] -= _EPS
+    for j in range(dim):
+        dv[:, 1 + 4 * n + 2 * j, j] = _EPS
+        dv[:, 2 + 4 * n + 2 * j, j] = -_EPS
+    rep = {k: np.repeat(v, width, 0) for k, v in ref.items()}
+    tau, G = closed_loop_torque(p, task, X.reshape(-1, 2 * n), rep,
+                                dv.reshape(-1, dim), gains)
+    q, dq = X.reshape(-1, 2 * n)[:, :n], X.reshape(-1, 2 * n)[:, n:]
+    for _ in range(steps):
+        q, dq = _rk4_batch(p, q, dq, tau, h)
+    out = np.hstack([q, dq]).reshape(count, width, 2 * n)
+    plus, minus = out[:, 1:1 + 4 * n:2], out[:, 2:2 + 4 * n:2]
+    A = np.swapaxes((plus - minus) / (2 * _EPS), 1, 2)
+    plus, minus = out[:, 1 + 4 * n::2], out[:, 2 + 4 * n::2]
+    B = np.swapaxes((plus - minus) / (2 * _EPS), 1, 2)
+    return A, B, G.reshape(count, width, *G.shape[1:])[:, 0]
+
+
+def closed_loop_torque(p, task, X, ref, dv, gains: TrackingGains):
+    """The tracking law (tspfl_controller.tracking.tracking_control, its
+    plan-feedback form v = y_d'' + dv, unclipped) at B states X (B, 2n)
+    with references ``ref`` (arrays of B rows), vectorized: (tau (B, n),
+    G (B, l, p))."""
+    n = p.n
+    q, dq = X[:, :n], X[:, n:]
+    P, A_ = p.passive, p.actuated
+    M, bias = kernels.dynamics_batch(p, q, dq)
+    point, coords = PLANNING_TASKS[task]
+    _, _, J, drift = kernels.point_polar_batch(p, q, dq, point, coords)
+    J1, J2 = J[:, :, P], J[:, :, A_]
+    M21, M22 = M[:, A_][:, :, P], M[:, A_][:, :, A_]
+    if P.size:
+        M11inv = np.linalg.inv(M[:, P][:, :, P])
+        K1 = M11inv @ M[:, P][:, :, A_]
+        k1 = (M11inv @ bias[:, P, None])[..., 0]
+        Jbar = J2 - J1 @ K1
+        w0 = -drift + (J1 @ k1[..., None])[..., 0]
+        Mbar = M22 - M21 @ K1
+        bbar = bias[:, A_] - (M21 @ k1[..., None])[..., 0]
+    else:
+        Jbar, w0, Mbar, bbar = J2, -drift, M22, bias[:, A_]
+    dim, l = Jbar.shape[1], Jbar.shape[2]
+    JT = np.swapaxes(Jbar, 1, 2)
+    Qm = JT @ np.linalg.inv(Jbar @ JT + gains.damping ** 2 * np.eye(dim))
+    G = Mbar @ Qm
+    ddq2_ref = (ref['ddq'][:, A_] + gains.kd_joint * (ref['dq'][:, A_]
+                                                      - dq[:, A_])
+                + gains.kp_joint * (ref['q'][:, A_] - q[:, A_]))
+
+    def null(r):        # (I - Q Jbar) r, only where a null space exists
+        if l <= dim:
+            return np.zeros_like(r)
+        return r - (Qm @ (Jbar @ r[..., None]))[..., 0]
+    if gains.feedforward:
+        tau_a = (ref['tau'][:, A_] + (G @ dv[..., None])[..., 0]
+                 + (Mbar @ null(ddq2_ref - ref['ddq'][:, A_])[..., None])
+                 [..., 0])
+    else:
+        v = ref['ddy'] + dv
+        ddq2 = (Qm @ (v + w0)[..., None])[..., 0] + null(ddq2_ref)
+        tau_a = (Mbar @ ddq2[..., None])[..., 0] + bbar
+    tau = np.zeros((X.shape[0], n))
+    tau[:, A_] = tau_a
+    return tau, G
+
+
+def _rk4_batch(p, q, dq, tau, h):
+    """One classical RK4 step of B states, torque held."""
+    acc = kernels.forward_dynamics_batch
+    a1 = acc(p, q, dq, tau)
+    a2 = acc(p, q + 0.5 * h * dq, dq + 0.5 * h * a1, tau)
+    v2 = dq + 0.5 * h * a1
+    a3 = acc(p, q + 0.5 * h * v2, dq + 0.5 * h * a2, tau)
+    v3 = dq + 0.5 * h * a2
+    a4 = acc(p, q + h * v3, dq + h * a3, tau)
+    v4 = dq + h * a3
+    return (q + (h / 6.0) * (dq + 2.0 * v2 + 2.0 * v3 + v4),
+            dq + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
