@@ -38,8 +38,8 @@ CONFIGS = [
     ('AAAAA tuned (COM energy)', 'AAAAA', COM, {}),
     ('AAAAA total energy', 'AAAAA', TUNED, {}),
     ('AAAAA paper-literal', 'AAAAA', LITERAL, {}),
-    ('PAAAA tuned (total energy)', 'PAAAA', TUNED, {}),
-    ('PAAAA COM energy', 'PAAAA', COM, {}),
+    ('PAAAA tuned (COM energy)', 'PAAAA', COM, {}),
+    ('PAAAA total energy', 'PAAAA', TUNED, {}),
     ('PAAAA paper-literal', 'PAAAA', LITERAL, {}),
     ('PAAAA fast (N=5, K=4, COM)', 'PAAAA',
      COM.with_overrides(actions_per_dim=5, branching=4.0), {}),
@@ -120,7 +120,8 @@ def main(argv=None):
     ap.add_argument('--max-time', type=float, default=60.0,
                     help='s per search (timeouts count as failures)')
     ap.add_argument('--only', default='',
-                    help='run configurations whose label contains this')
+                    help='run configurations whose label contains this '
+                         '(several: comma-separated)')
     ap.add_argument('--quick', action='store_true',
                     help='2 seeds and a 30 s budget')
     args = ap.parse_args(argv)
@@ -129,7 +130,8 @@ def main(argv=None):
     results = []
     load0 = os.getloadavg()[0]
     for label, pattern, opts, kw in CONFIGS:
-        if args.only and args.only not in label:
+        if args.only and not any(part in label
+                                 for part in args.only.split(',')):
             continue
         results.append((label, run(label, pattern, opts, kw,
                                    range(args.seeds), args.max_time)))

@@ -27,7 +27,7 @@
 # control_period and gains.* (the plan's closed-loop check runs the same law).
 planner:
   ros__parameters:
-    seed: 2                               # used when a request leaves its seed at 0
+    seed: 1                               # used when a request leaves its seed at 0
     attempts: 3                           # searches with seeds seed, seed+1, ... until a plan passes both checks
     search.task: com_polar                # task space: 'com_polar' (theta_com, r_com), 'theta_com' or 'theta_end'
     search.actions_per_dim: 11            # N, task accelerations per task coordinate
@@ -46,7 +46,7 @@ planner:
     search.torque_margin: 0.0             # fraction of each torque limit held back for feedback, in [0, 1)
     search.pruning_alpha: 0.25            # alpha of Algorithm 2, in (0, 1]
     search.energy_weight: 1.0             # metric weight of |E - E_goal| / E_goal
-    search.energy: total                  # E in the metric: 'total' (the paper's) or 'com' (the COM's motion alone: whirling links do not count)
+    search.energy: com                    # E in the metric: 'total' (the paper's) or 'com' (the COM's motion alone: whirling links do not count)
     search.posture_weight: 0.05           # metric weight of the base-weighted |q_i| / pi, i >= 2
     search.whirl_limit: false             # forbid |q_i| > pi (i >= 2) along every step
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)

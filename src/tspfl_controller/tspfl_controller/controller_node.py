@@ -397,10 +397,13 @@ class ControllerNode(Node):
         self.rank.reset()
         self.mode = TRACKING
         self.status = f'tracking a {tracked.duration:.2f} s plan ({source})'
+        fb = ("the plan's feedback gains (time-varying LQR)"
+              if tracked.trajectory.feedback_gains is not None
+              and self.gains.plan_feedback else 'PD on y')
         self.get_logger().info(
             f'{self.status}: seed {tracked.seed}, goal level '
-            f'{tracked.goal_level}, task {tracked.task}, from t = '
-            f'{(start or 0) * 1e-9:.3f} s')
+            f'{tracked.goal_level}, task {tracked.task}, feedback: {fb}, '
+            f'from t = {(start or 0) * 1e-9:.3f} s')
         # answer the state that is waiting (lockstep: the simulator stands
         # still until then)
         if self.latest is not None and self.latest[0] > self.answered_ns \
