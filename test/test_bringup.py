@@ -26,15 +26,21 @@ def probe():
     p.close()
 
 
-@pytest.mark.parametrize('robot, pattern', [('paaaa', 'PAAAA'), ('pa', 'PA')])
+@pytest.mark.parametrize('robot, pattern, extra', [
+    ('paaaa', 'PAAAA', []), ('pa', 'PA', []),
+    # two passive joints: its plan (seed 1) reaches level 1 in closed loop
+    # only with the plan's own feedback (test_feedback.py); re-planning off
+    # so that the run ends with the plan
+    ('papaa', 'PAPAA', ['--param', 'controller:replan.enabled:=false'])],
+    ids=['paaaa', 'pa', 'papaa'])
 def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
-                                                   robot, pattern):
+                                                   robot, pattern, extra):
     """The bringup with config/<robot>.yaml as it is (its seed, its search
     settings): PAAAA, the paper's robot (2 N m, task (theta_com, r_com);
-    about 20-60 s of planning on 2 cores, then ~5 s of motion in lockstep),
-    and the Acrobot PA (theta_com task, ~10 s). The motion is judged from
-    what the simulator published, recorded here independently of the
-    bringup.
+    about 20-60 s of planning on 2 cores, then ~7 s of motion in lockstep),
+    the Acrobot PA (theta_com task, ~10 s) and PAPAA (~15-30 s of planning,
+    ~8 s of motion). The motion is judged from what the simulator
+    published, recorded here independently of the bringup.
     """
     from sensor_msgs.msg import JointState
     from tspfl_planner.goals import GoalSpec, goal_levels, wrap
@@ -44,7 +50,8 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     summary_path = tmp_path / 'summary.json'
     run = launch.command([BRINGUP, '--robot', robot, '--no-bag',
                           '--summary-json', summary_path,
-                          '--log-dir', tmp_path / 'nodes', '--timeout', '600'],
+                          '--log-dir', tmp_path / 'nodes', '--timeout', '600',
+                          *extra],
                          name='bringup')
     deadline = time.monotonic() + 700
     while run.is_running() and time.monotonic() < deadline:

@@ -148,18 +148,8 @@ def closed_loop_torque(p, task, X, ref, dv, gains: TrackingGains):
     M, bias = kernels.dynamics_batch(p, q, dq)
     point, coords = PLANNING_TASKS[task]
     _, _, J, drift = kernels.point_polar_batch(p, q, dq, point, coords)
-    J1, J2 = J[:, :, P], J[:, :, A_]
-    M21, M22 = M[:, A_][:, :, P], M[:, A_][:, :, A_]
-    if P.size:
-        M11inv = np.linalg.inv(M[:, P][:, :, P])
-        K1 = M11inv @ M[:, P][:, :, A_]
-        k1 = (M11inv @ bias[:, P, None])[..., 0]
-        Jbar = J2 - J1 @ K1
-        w0 = -drift + (J1 @ k1[..., None])[..., 0]
-        Mbar = M22 - M21 @ K1
-        bbar = bias[:, A_] - (M21 @ k1[..., None])[..., 0]
-    else:
-        Jbar, w0, Mbar, bbar = J2, -drift, M22, bias[:, A_]
+    Jbar, w0, Mbar, bbar = kernels.eliminate_passive_batch(M, bias, J, drift,
+                                                           P, A_)
     dim, l = Jbar.shape[1], Jbar.shape[2]
     JT = np.swapaxes(Jbar, 1, 2)
     Qm = JT @ np.linalg.inv(Jbar @ JT + gains.damping ** 2 * np.eye(dim))

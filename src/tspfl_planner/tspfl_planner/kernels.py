@@ -184,22 +184,27 @@ def node_maps(p: ChainParams, q, dq, *, point='com', coords=('angle', 'radius'),
         return NodeMaps(G, g, y, dy, sigma)
     if law != 'min_norm':
         raise ValueError(f'law: unknown {law!r}')
-    M12, M21, M22 = (M[:, P][:, :, A_], M[:, A_][:, :, P], M[:, A_][:, :, A_])
-    J1, J2 = J[:, :, P], J[:, :, A_]
-    if P.size:
-        M11inv = np.linalg.inv(M[:, P][:, :, P])
-        K = M11inv @ M12
-        k = (M11inv @ bias[:, P, None])[..., 0]
-        Jbar = J2 - J1 @ K
-        w0 = -drift + (J1 @ k[..., None])[..., 0]
-        Mbar = M22 - M21 @ K
-        bbar = bias[:, A_] - (M21 @ k[..., None])[..., 0]
-    else:
-        Jbar, w0, Mbar, bbar = J2, -drift, M22, bias[:, A_]
+    Jbar, w0, Mbar, bbar = eliminate_passive_batch(M, bias, J, drift, P, A_)
     Jpinv, sigma = _damped_right_pinv(Jbar, damping)
     G = Mbar @ Jpinv
     g = (G @ w0[..., None])[..., 0] + bbar
     return NodeMaps(G, g, y, dy, sigma)
+
+
+def eliminate_passive_batch(M, bias, J, drift, P, A_):
+    """(Jbar, w0, Mbar, bbar) of B states (tspfl_controller.pfl's
+    _eliminate_passive, batched): q1'' from the passive rows substituted into
+    y'' and into the actuated rows, so that y'' = Jbar q2'' - w0 and
+    tau_A = Mbar q2'' + bbar."""
+    J2, M22 = J[:, :, A_], M[:, A_][:, :, A_]
+    if not P.size:
+        return J2, -drift, M22, bias[:, A_]
+    J1, M21 = J[:, :, P], M[:, A_][:, :, P]
+    M11inv = np.linalg.inv(M[:, P][:, :, P])
+    K = M11inv @ M[:, P][:, :, A_]
+    k = (M11inv @ bias[:, P, None])[..., 0]
+    return (J2 - J1 @ K, -drift + (J1 @ k[..., None])[..., 0],
+            M22 - M21 @ K, bias[:, A_] - (M21 @ k[..., None])[..., 0])
 
 
 def _jbar(M, J, P, A_):
