@@ -216,3 +216,19 @@ def test_papaa_plan_passes_the_closed_loop_check_only_with_its_feedback():
         hold=verify.hold, goal=opts.goal)
     assert pd.level == 0
     assert pd.saturated_fraction > 0.5 > out.closed_loop.saturated_fraction
+
+
+def test_a_failed_design_leaves_the_plan_without_gains_and_says_why():
+    """Undamped law at the straight hanging pose: Jbar loses rank, the
+    batch inverse fails; the plan goes on with PD on y and a note."""
+    import types
+    from tspfl_planner.planning import add_feedback
+    robot = Robot.from_pattern('PAAAA')
+    traj = short_trajectory(robot, None)
+    plan = types.SimpleNamespace(trajectory=traj, task='com_polar')
+    note = add_feedback(robot, plan, VerifyOptions(
+        gains=TrackingGains(damping=0.0)))
+    assert 'no feedback gains' in note and 'PD on y' in note
+    assert traj.feedback_gains is None
+    assert add_feedback(robot, plan, VerifyOptions()) == ''
+    assert traj.feedback_gains.shape == (4, 2, 10)

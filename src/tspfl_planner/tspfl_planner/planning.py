@@ -129,10 +129,11 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
         return done(False, ERROR_VERIFICATION_FAILED,
                     f'{result.message}, but segment check failed: '
                     f'{seg.message}', segments=seg)
-    if verify.feedback.enabled:
-        add_feedback(robot, plan, verify, params)
+    note = add_feedback(robot, plan, verify, params) \
+        if verify.feedback.enabled else ''
+    found = f'{result.message} ({note})' if note else result.message
     if not verify.closed_loop:
-        return done(True, ERROR_NONE, f'{result.message}; {seg.message}; '
+        return done(True, ERROR_NONE, f'{found}; {seg.message}; '
                     f'closed-loop check not run', segments=seg)
     cl = track_in_closed_loop(robot, plan, gains=verify.gains,
                               physics_step=verify.fine_step,
@@ -140,23 +141,31 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
                               hold=verify.hold, goal=opts.goal)
     if cl.level < opts.goal.level:
         return done(False, ERROR_CLOSED_LOOP_FAILED,
-                    f'{result.message}, segments verified, but tracking it in '
+                    f'{found}, segments verified, but tracking it in '
                     f'closed loop reached level {cl.level} < '
                     f'{opts.goal.level} (torque saturated '
                     f'{100 * cl.saturated_fraction:.0f}% of the time)',
                     segments=seg, closed_loop=cl)
     return done(True, ERROR_NONE,
-                f'{result.message}; segments verified; closed loop reached '
+                f'{found}; segments verified; closed loop reached '
                 f'level {cl.level} at t = {cl.time_reached:.2f} s',
                 segments=seg, closed_loop=cl)
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
-                 params=None) -> None:
+                 params=None) -> str:
     """Design the plan's feedback gains (one per ``verify.control_period``)
-    and attach them to its trajectory."""
+    and attach them to its trajectory. Returns '' or, where the design
+    failed (the plan then goes on without gains: PD on y), why."""
     traj = plan.trajectory
-    traj.feedback_gains = design_feedback(
-        robot, traj, plan.task, verify.gains, period=verify.control_period,
-        physics_step=verify.fine_step, options=verify.feedback, params=params)
-    traj.feedback_period = verify.control_period
+    try:
+        K = design_feedback(robot, traj, plan.task, verify.gains,
+                            period=verify.control_period,
+                            physics_step=verify.fine_step,
+                            options=verify.feedback, params=params)
+    except np.linalg.LinAlgError as exc:
+        return f'no feedback gains: the LQR design failed ({exc}); PD on y'
+    if not np.all(np.isfinite(K)):
+        return 'no feedback gains: the LQR design gave NaN or inf; PD on y'
+    traj.feedback_gains, traj.feedback_period = K, verify.control_period
+    return ''
