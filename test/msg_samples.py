@@ -139,6 +139,7 @@ def make_controller_state(seed: int = 1) -> ControllerState:
         replan_count=2,
         replan_attempts=3,
         replan_pending=True,
+        plan_feedback=True,
         compute_time=0.000125,
         y_desired=_values(seed, 0, 2),
         y_desired_dot=_values(seed, 1, 2),

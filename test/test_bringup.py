@@ -69,6 +69,10 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     assert s['planned'] and s['level_reached'] >= 1 and s['time_reached'] is not None
     assert re.search(r'^goal level:\s+[123] \(', out, re.M), out
     assert re.search(r'^re-plans:\s+\d+ received', out, re.M), out
+    # the controller tracked with the plan's own feedback gains (the
+    # planner designed them; they came in the plan message)
+    assert s['plan_feedback_share'] >= 0.99, out
+    assert re.search(r"^feedback:\s+the plan's time-varying LQR", out, re.M), out
     assert s['torque_within_limits'] and s['passive_torque_zero']
     assert 'all nodes stopped' in out
     if robot == 'pa':

@@ -141,6 +141,7 @@ def test_plan_feedback_off_means_pd():
     pd = tracking_control(robot, task, q, dq,
                           dataclasses.replace(r, K=None), TrackingGains())
     assert np.array_equal(off.tau_unclipped, pd.tau_unclipped)
+    assert with_k.plan_feedback and not off.plan_feedback and not pd.plan_feedback
     assert not np.allclose(with_k.v, pd.v)
     n = robot.n
     assert np.allclose(with_k.v, r.ddy - r.K @ np.concatenate(

@@ -63,6 +63,7 @@ class ClosedLoopRun:
         self.controller_seen = False
         self.t_start = None
         self.replans = 0
+        self.tracking_reports = [0, 0]    # TRACKING states, of them plan_feedback
         self.replan_times = []  # sim time (s) when each re-plan was adopted
         self.attempts = 0
         self.plan_durations = []
@@ -103,6 +104,9 @@ class ClosedLoopRun:
             if self.args.duration <= 0 and self.plan_durations:
                 self.end = max(self.end, t + self.plan_durations[-1]
                                + self.args.hold)
+        if msg.mode == ControllerState.MODE_TRACKING and msg.y_desired:
+            self.tracking_reports[0] += 1
+            self.tracking_reports[1] += bool(msg.plan_feedback)
         if msg.mode in (ControllerState.MODE_TRACKING,
                         ControllerState.MODE_HOLDING) and msg.y_desired:
             self.ref[t] = list(msg.y_desired)
@@ -238,6 +242,9 @@ class ClosedLoopRun:
                 1 for x in self.replan_times
                 if x <= self.t_start + s.time_reached + 1e-9)
         s.replan_attempts = self.attempts
+        if self.tracking_reports[0]:
+            s.plan_feedback_share = (self.tracking_reports[1]
+                                     / self.tracking_reports[0])
         ref_t = sorted(self.ref)
         task = resp.plan.task_space_trajectory.task_space
         s.task_coordinates = list(resp.plan.task_space_trajectory.coordinate_names)

@@ -47,6 +47,7 @@ class RunSummary:
     replans: int = 0                      # re-plans adopted over the run
     replan_attempts: int = 0              # re-plan requests
     replans_before_reached: Optional[int] = None   # adopted before level 1
+    plan_feedback_share: Optional[float] = None  # of the tracking reports: v from the plan's gains
     max_torque: List[float] = field(default_factory=list)    # N m per joint
     torque_limits: List[float] = field(default_factory=list)  # N m per joint
     torque_within_limits: bool = True
@@ -175,6 +176,10 @@ def format_summary(s: RunSummary) -> str:
         f'requested)' + (f', {s.replans_before_reached} of them before '
                          f'level 1' if s.replans_before_reached is not None
                          else ''),
+        'feedback:       ' + ('n/a' if s.plan_feedback_share is None else
+                             f"the plan's time-varying LQR in "
+                             f'{100 * s.plan_feedback_share:.0f}% of the '
+                             f"controller's tracking reports (else PD on y)"),
         'max |torque|:   ' + ', '.join(
             f'{m:.3f}/{lim:.1f}' for m, lim in zip(s.max_torque,
                                                    s.torque_limits))

@@ -565,12 +565,14 @@ class ControllerNode(Node):
             s.y_error = out.error.tolist()
             s.y_dot_error = (ref.dy - out.dy).tolist()
             s.v = out.v.tolist()
+            s.plan_feedback = out.plan_feedback
             s.effort_requested = out.tau_unclipped.tolist()
             s.saturated = out.saturated.tolist()
             s.rank_margin = float(out.sigma_min)
         else:
             s.y_desired = s.y_desired_dot = s.y_desired_ddot = []
             s.y = s.y_dot = s.y_error = s.y_dot_error = s.v = []
+            s.plan_feedback = False
             s.effort_requested = [0.0] * n
             s.saturated = [False] * n
             s.rank_margin = 0.0

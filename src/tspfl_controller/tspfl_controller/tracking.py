@@ -144,6 +144,7 @@ class TrackingOutput:
     saturated: np.ndarray    # (n,) bool
     sigma_min: float         # smallest singular value of Jbar
     rank_ok: bool
+    plan_feedback: bool = False  # v from the plan's gains, not PD on y
 
 
 def _null_space_torque(law, dr) -> np.ndarray:
@@ -196,7 +197,8 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
     ts = law.task
     kp, kd = _gain_arrays(gains)
     error, v = _error_and_v(task, ref, ts.y, ts.dy, kp, kd)
-    if ref.K is not None and gains.plan_feedback:
+    plan_feedback = ref.K is not None and gains.plan_feedback
+    if plan_feedback:
         n = robot.n
         v = ref.ddy - (ref.K[:, :n] @ (q - ref.q) + ref.K[:, n:] @ (dq - ref.dq))
     if gains.feedforward:
@@ -218,7 +220,7 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
     return frozen_instance(
         TrackingOutput, tau=tau, tau_unclipped=tau_unclipped, v=v, y=ts.y,
         dy=ts.dy, error=error, saturated=saturated, sigma_min=law.sigma_min,
-        rank_ok=law.rank_ok)
+        rank_ok=law.rank_ok, plan_feedback=plan_feedback)
 
 
 _GAINS = {}

@@ -39,7 +39,8 @@ float64[] y_error                 # [unit_i] y_d - y
 float64[] y_dot_error             # [unit_i/s] y_d' - y'
 
 # output
-float64[] v                       # [unit_i/s^2] commanded task acceleration v = y_d'' + Kd (y_d' - y') + Kp (y_d - y)
+float64[] v                       # [unit_i/s^2] commanded task acceleration: v = y_d'' - K (x - x_d) with the plan's feedback gains (plan_feedback), else v = y_d'' + Kd (y_d' - y') + Kp (y_d - y)
+bool plan_feedback                # [-] v came from the plan's own feedback gains (a time-varying LQR), not from PD on y
 float64[] effort_requested        # [N m] torque the law asked for, before clipping (0 on passive joints)
 float64[] effort                  # [N m] torque commanded after clipping to the limits (0 on passive joints)
 bool[] saturated                  # [-] per joint: the torque was clipped this cycle
