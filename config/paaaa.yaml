@@ -24,7 +24,9 @@
 # The planner's settings (search.* above all) are tuned by the planner's
 # maintainers; their meaning: src/tspfl_planner/tspfl_planner/planner_node.py.
 # verify.control_period and verify.gains.* should equal the controller's
-# control_period and gains.* (the plan's closed-loop check runs the same law).
+# control_period and gains.*: the plan's closed-loop check runs the same law, and the
+# plan's feedback gains are designed for that law at that period (the controller warns
+# when its control_period differs from a plan's feedback period).
 planner:
   ros__parameters:
     seed: 1                               # used when a request leaves its seed at 0
@@ -68,6 +70,8 @@ planner:
     verify.gains.kd: 20.0                 # 1/s, PD on y
     verify.gains.kp_joint: 100.0          # 1/s^2, null-space PD toward the planned actuated joints
     verify.gains.kd_joint: 20.0           # 1/s, null-space PD toward the planned actuated joints
+    verify.gains.feedforward: true        # add the plan's torque as feed-forward
+    verify.gains.damping: 0.0001          # lambda of the damped pseudo-inverse of Jbar near rank loss
     feedback.enabled: true                # design each plan's own feedback: a time-varying LQR on the whole state (check (b) and the controller use it along the plan instead of PD on y)
     feedback.q_weight: 10.0               # 1/rad^2, LQR cost of joint-angle error
     feedback.dq_weight: 1.0               # s^2/rad^2, LQR cost of joint-rate error

@@ -69,8 +69,8 @@ def make_plan(seed: int = 1, start_position=None) -> SwingUpPlan:
             coordinate_names=['theta_com', 'r_com'],
             coordinate_units=['rad', 'm'],
             points=task_points),
-        # two 2 x 2n gains, held 0.002 s each
-        feedback_period=0.002,
+        # two 2 x 2n gains, held 0.5 s each (the plan is 1 s long)
+        feedback_period=0.5,
         feedback_gains=_values(seed, 11, 2 * 2 * 2 * n, 1.5),
         statistics=PlannerStatistics(
             nodes_simulated=1_900_000 + seed,

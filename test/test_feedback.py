@@ -39,23 +39,26 @@ def batch_refs(refs):
             for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
 
 
-@pytest.mark.parametrize('pattern', ['PAAAA', 'PAPAA', 'PAPAP', 'AAAAA'])
+@pytest.mark.parametrize('pattern, task_name', [
+    ('PAAAA', 'com_polar'), ('PAPAA', 'com_polar'), ('PAPAP', 'com_polar'),
+    ('AAAAA', 'com_polar'), ('PA', 'theta_com'), ('PAAAA', 'theta_end')])
 @pytest.mark.parametrize('feedforward', [True, False])
-def test_batch_law_is_the_tracking_law(pattern, feedforward):
+def test_batch_law_is_the_tracking_law(pattern, task_name, feedforward):
     """closed_loop_torque at B states = tracking_control with the plan's
     gain (v = y_d'' - K dx) at each, unclipped."""
     rng = np.random.default_rng(3)
     robot = Robot.from_pattern(pattern)
     p = kernels.chain_params(robot)
-    task = make_task_space('com_polar')
+    task = make_task_space(task_name)
+    dim = task.dim
     gains = TrackingGains(feedforward=feedforward)
-    refs = [random_reference(robot, rng) for _ in range(30)]
+    refs = [random_reference(robot, rng, dim) for _ in range(30)]
     n = robot.n
     X = np.array([np.concatenate([r.q, r.dq]) + rng.normal(0, 0.05, 2 * n)
                   for r in refs])
     dv = np.array([-r.K @ (x - np.concatenate([r.q, r.dq]))
                    for r, x in zip(refs, X)])
-    tau, G = feedback.closed_loop_torque(p, 'com_polar', X, batch_refs(refs),
+    tau, G = feedback.closed_loop_torque(p, task_name, X, batch_refs(refs),
                                          dv, gains)
     for k, r in enumerate(refs):
         out = tracking_control(robot, task, X[k, :n], X[k, n:], r, gains,
@@ -67,24 +70,22 @@ def test_batch_law_is_the_tracking_law(pattern, feedforward):
 
 @pytest.mark.parametrize('feedforward', [True, False])
 def test_linearization_matches_pinocchio_finite_differences(feedforward):
-    """A, B of the period map (law held 2 ms, two RK4 steps of 1 ms) from
-    the batch kernels = central differences of the Pinocchio law and RK4.
-    (B is compared without feed-forward, where a shift of y_d'' is a shift
-    of v; with it, the law adds G (v - y_d''), the same G.)"""
+    """A - B K of the period map (law held 2 ms, two RK4 steps of 1 ms; the
+    batch kernels) = central differences of the Pinocchio law with gain K
+    and Pinocchio's RK4, for a random K: A, B and the way the law applies
+    K together, with and without feed-forward."""
     rng = np.random.default_rng(5)
     robot = Robot.from_pattern('PAPAA')
     p = kernels.chain_params(robot)
     task = make_task_space('com_polar')
     gains = TrackingGains(feedforward=feedforward)
     n = robot.n
-    refs = [dataclasses.replace(random_reference(robot, rng),
-                                K=np.zeros((2, 2 * n))) for _ in range(3)]
+    refs = [random_reference(robot, rng) for _ in range(3)]
     A, B, _ = feedback._linearize(p, 'com_polar', batch_refs(refs), gains,
                                   1e-3, 2)
 
-    def period_map(r, x, dv=np.zeros(2)):
-        ref = dataclasses.replace(r, ddy=r.ddy + dv)
-        tau = tracking_control(robot, task, x[:n], x[n:], ref, gains,
+    def period_map(r, x):
+        tau = tracking_control(robot, task, x[:n], x[n:], r, gains,
                                clip=False).tau_unclipped
         q, dq = x[:n], x[n:]
         for _ in range(2):
@@ -93,18 +94,54 @@ def test_linearization_matches_pinocchio_finite_differences(feedforward):
     eps = 1e-6
     for k, r in enumerate(refs):
         x0 = np.concatenate([r.q, r.dq])
+        closed = A[k] - B[k] @ r.K
         for i in range(2 * n):
             e = np.zeros(2 * n)
             e[i] = eps
             col = (period_map(r, x0 + e) - period_map(r, x0 - e)) / (2 * eps)
-            assert np.allclose(A[k, :, i], col, rtol=1e-5, atol=1e-6)
-        if feedforward:
-            continue
-        for j in range(2):
-            e = np.zeros(2)
-            e[j] = eps
-            col = (period_map(r, x0, e) - period_map(r, x0, -e)) / (2 * eps)
-            assert np.allclose(B[k, :, j], col, rtol=1e-5, atol=1e-6)
+            assert np.allclose(closed[:, i], col, rtol=1e-5, atol=1e-5)
+
+
+def test_lqr_gains_solve_the_riccati_equation():
+    """Constant A, B over a long horizon: K[0] is the infinite-horizon gain.
+    Scalar case against the closed form of the discrete Riccati equation;
+    a random unstable 4-state, 2-input system is stabilized."""
+    a, b, q, r = 1.3, 0.7, 2.0, 0.5
+    k = 400
+    K = feedback.lqr_gains(np.full((k, 1, 1), a), np.full((k, 1, 1), b),
+                           np.array([[q]]), np.full((k, 1, 1), r))
+    # s = q + a^2 s - (a b s)^2 / (r + b^2 s), solved for s > 0
+    c2, c1, c0 = b * b, r - a * a * r - q * b * b, -q * r
+    s_inf = (-c1 + np.sqrt(c1 * c1 - 4 * c2 * c0)) / (2 * c2)
+    assert K[0, 0, 0] == pytest.approx(a * b * s_inf / (r + b * b * s_inf),
+                                       rel=1e-12)
+    rng = np.random.default_rng(0)
+    A = np.eye(4) + 0.3 * rng.normal(size=(4, 4))
+    B = rng.normal(size=(4, 2))
+    assert max(abs(np.linalg.eigvals(A))) > 1.0
+    K = feedback.lqr_gains(np.repeat(A[None], k, 0), np.repeat(B[None], k, 0),
+                           np.eye(4), np.repeat(np.eye(2)[None], k, 0))
+    assert max(abs(np.linalg.eigvals(A - B @ K[0]))) < 1.0
+
+
+def test_verify_options_are_validated_by_name():
+    with pytest.raises(ValueError, match='verify.control_period'):
+        VerifyOptions(control_period=0.0025).validate()
+    with pytest.raises(ValueError, match='verify.fine_step'):
+        VerifyOptions(fine_step=0.0).validate()
+    with pytest.raises(ValueError, match='verify.hold'):
+        VerifyOptions(hold=-1.0).validate()
+    with pytest.raises(ValueError, match='feedback.q_weight'):
+        VerifyOptions(feedback=feedback.FeedbackOptions(
+            q_weight=-1.0)).validate()
+    assert VerifyOptions().validate() == VerifyOptions()
+
+
+def test_gains_need_a_positive_period():
+    robot = Robot.from_pattern('PAPAA')
+    with pytest.raises(ValueError, match='feedback_period'):
+        dataclasses.replace(short_trajectory(robot, np.zeros((4, 2, 10))),
+                            feedback_period=0.0)
 
 
 def short_trajectory(robot, K):
@@ -177,7 +214,7 @@ def test_gains_survive_the_plan_message_in_the_robots_joint_order():
     K[:, :, n:] = sent[:, :, n:][:, :, ::-1]
     msg.feedback_gains = K.ravel().tolist()
     got = reference_from_msg(robot, msg).trajectory
-    assert got.feedback_period == 0.002
+    assert got.feedback_period == 0.5
     assert np.array_equal(got.feedback_gains, sent)
 
 
@@ -187,6 +224,10 @@ def test_gains_survive_the_plan_message_in_the_robots_joint_order():
                        [float('nan')] + list(m.feedback_gains)[1:]),
      'feedback_gains'),
     (lambda m: setattr(m, 'feedback_period', 0.0), 'feedback_period'),
+    # gains for half of the plan only
+    (lambda m: setattr(m, 'feedback_gains', list(m.feedback_gains)[:20]),
+     'feedback_gains'),
+    (lambda m: setattr(m, 'feedback_period', 0.25), 'feedback_gains'),
 ])
 def test_bad_gains_in_a_plan_are_refused_by_name(change, field):
     from msg_samples import make_plan

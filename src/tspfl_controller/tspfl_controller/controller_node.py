@@ -397,9 +397,18 @@ class ControllerNode(Node):
         self.rank.reset()
         self.mode = TRACKING
         self.status = f'tracking a {tracked.duration:.2f} s plan ({source})'
+        traj = tracked.trajectory
         fb = ("the plan's feedback gains (time-varying LQR)"
-              if tracked.trajectory.feedback_gains is not None
+              if traj.feedback_gains is not None
               and self.gains.plan_feedback else 'PD on y')
+        if fb != 'PD on y' and abs(traj.feedback_period * 1e9
+                                   - self.period_ns) > 1.0:
+            self.get_logger().warning(
+                f"the plan's feedback gains were designed for a "
+                f'{traj.feedback_period * 1e3:g} ms control period, this '
+                f'controller runs at {self.period_ns * 1e-6:g} ms: using them '
+                f'anyway (each held for its own period); set the planner\'s '
+                f'verify.control_period to match')
         self.get_logger().info(
             f'{self.status}: seed {tracked.seed}, goal level '
             f'{tracked.goal_level}, task {tracked.task}, feedback: {fb}, '

@@ -68,9 +68,10 @@ def _rows(points, field: str, width: int, what: str) -> np.ndarray:
     return out
 
 
-def _feedback(msg, p: int, n: int, order):
+def _feedback(msg, p: int, n: int, order, duration: float):
     """(gains (k, p, 2n) in the robot's joint order, period s), or (None,
-    0.0) for a plan without feedback."""
+    0.0) for a plan without feedback. k must cover the plan: one gain per
+    period of its ``duration`` (s)."""
     K = np.asarray(msg.feedback_gains, dtype=float)
     period = float(msg.feedback_period)
     if K.size == 0:
@@ -84,6 +85,11 @@ def _feedback(msg, p: int, n: int, order):
     if not np.all(np.isfinite(K)):
         raise PlanError('feedback_gains: holds NaN or inf')
     K = K.reshape(-1, p, 2 * n)
+    need = max(1, math.ceil(duration / period - 1e-9))
+    if K.shape[0] != need:
+        raise PlanError(f'feedback_gains: {K.shape[0]} gains of '
+                        f'{period} s, but the {duration:.3f} s plan needs '
+                        f'{need}')
     cols = list(order) + [n + i for i in order]
     return K[:, :, cols], period
 
@@ -134,7 +140,7 @@ def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
         t = np.array([0.0, 1e-9])
         cols = {k: np.repeat(v, 2, 0) for k, v in cols.items()}
         task_rows = {k: np.repeat(v, 2, 0) for k, v in task_rows.items()}
-    gains, period = _feedback(msg, p, n, order)
+    gains, period = _feedback(msg, p, n, order, float(t[-1] - t[0]))
     traj = ReferenceTrajectory(
         t=t - t[0], y=task_rows['y'], dy=task_rows['y_dot'],
         ddy=task_rows['y_ddot'], q=cols['positions'], dq=cols['velocities'],

@@ -32,6 +32,7 @@ map per control cycle suffices.
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Union
 
@@ -91,6 +92,13 @@ class ReferenceTrajectory:
     _stack: np.ndarray = field(default=None, init=False, repr=False,
                                compare=False)
     _times: list = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.feedback_gains is not None and not (
+                math.isfinite(self.feedback_period)
+                and self.feedback_period > 0.0):
+            raise ValueError(f'feedback_period: must be > 0 s with '
+                             f'feedback_gains, got {self.feedback_period}')
 
     @property
     def duration(self) -> float:

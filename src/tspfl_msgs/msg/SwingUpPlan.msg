@@ -26,6 +26,6 @@ trajectory_msgs/JointTrajectory joint_trajectory   # [rad, rad/s, rad/s^2, N m, 
 
 TaskSpaceTrajectory task_space_trajectory          # [unit_i, unit_i/s, unit_i/s^2, s] y, y', y'' of the plan
 float64 feedback_period                            # [s] each feedback gain is held this long, gain i from i * feedback_period (0: the plan has none, the controller uses PD on y)
-float64[] feedback_gains                           # [unit_i/s^2 per rad, unit_i/s^2 per rad/s] row-major (k, p, 2n), k = len / (p 2n): along the plan v = y'' planned - K_i [q - q_planned; q' - q'_planned], a time-varying LQR the planner designed for this plan
+float64[] feedback_gains                           # [unit_i/s^2 per rad, unit_i/s^2 per rad/s] row-major (k, p, 2n), k = len / (p 2n) = one per period of the plan, columns [q; q'] in joint_trajectory.joint_names order: along the plan v = y'' planned - K_i [q - q_planned; q' - q'_planned], a time-varying LQR the planner designed for this plan
 PlannerStatistics statistics                       # [-] what the search did and where the plan ends
 PlanVerification verification                      # [-] the independent checks of the plan

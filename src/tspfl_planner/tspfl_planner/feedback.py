@@ -37,6 +37,7 @@ import numpy as np
 from tspfl_controller.tracking import ReferenceTrajectory, TrackingGains
 from tspfl_planner import kernels
 from tspfl_planner.search import PLANNING_TASKS
+from tspfl_sim.simulator import period_steps
 
 #: central-difference step (rad, rad/s and task acceleration units)
 _EPS = 1e-6
@@ -79,7 +80,8 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     tracking law's (its null-space PD, damping and feed-forward)."""
     options.validate()
     p = params or kernels.chain_params(robot)
-    steps = max(1, int(round(period / physics_step)))
+    steps = period_steps(physics_step, period,
+                         names=('verify.fine_step', 'verify.control_period'))
     count = max(1, int(math.ceil(traj.duration / period - 1e-9)))
     refs = [traj.at(i * period) for i in range(count)]
     ref = {name: np.array([getattr(r, name) for r in refs])
@@ -94,14 +96,22 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
             p, task, {k: v[part] for k, v in ref.items()}, gains,
             period / steps, steps)
     Q = np.diag([options.q_weight] * n + [options.dq_weight] * n)
-    reg = options.regularization * np.eye(dim)
+    R = (options.torque_weight * np.swapaxes(G, 1, 2) @ G
+         + options.regularization * np.eye(dim))
+    return lqr_gains(A, B, Q, R)
+
+
+def lqr_gains(A, B, Q, R) -> np.ndarray:
+    """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
+    B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
+    terminal cost x' Q x (A (k, s, s), B (k, s, m), R (k, m, m)), by the
+    backward Riccati recursion."""
     S = Q.copy()
-    K = np.empty((count, dim, 2 * n))
-    for k in range(count - 1, -1, -1):
+    K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
+    for k in range(A.shape[0] - 1, -1, -1):
         Ak, Bk = A[k], B[k]
-        R = options.torque_weight * (G[k].T @ G[k]) + reg
         SB = S @ Bk
-        K[k] = np.linalg.solve(R + Bk.T @ SB, SB.T @ Ak)
+        K[k] = np.linalg.solve(R[k] + Bk.T @ SB, SB.T @ Ak)
         S = Q + Ak.T @ S @ (Ak - Bk @ K[k])
         S = 0.5 * (S + S.T)
     return K

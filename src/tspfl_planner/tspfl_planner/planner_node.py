@@ -109,6 +109,8 @@ GAIN_DESCRIPTIONS = {
     'kd': '1/s, PD on y',
     'kp_joint': '1/s^2, null-space PD toward the planned actuated joints',
     'kd_joint': '1/s, null-space PD toward the planned actuated joints',
+    'feedforward': "add the plan's torque as feed-forward",
+    'damping': 'lambda of the damped pseudo-inverse of Jbar near rank loss',
 }
 
 # request field -> SearchOptions field (0 in the request = node parameter)
@@ -171,11 +173,11 @@ class PlannerNode(Node):
         gains = TrackingGains(**self._declare_group(
             'verify.gains', TrackingGains(), GAIN_DESCRIPTIONS))
         feedback = FeedbackOptions(**self._declare_group(
-            'feedback', FeedbackOptions(), FEEDBACK_DESCRIPTIONS)).validate()
+            'feedback', FeedbackOptions(), FEEDBACK_DESCRIPTIONS))
         verify = VerifyOptions(gains=gains, feedback=feedback,
                                **self._declare_group(
                                    'verify', VerifyOptions(),
-                                   VERIFY_DESCRIPTIONS))
+                                   VERIFY_DESCRIPTIONS)).validate()
         return opts, verify
 
     def _warm_up(self):

@@ -3,6 +3,7 @@ node, the benchmark and the tests share (no rclpy)."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Optional
@@ -17,6 +18,7 @@ from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
                                   track_in_closed_loop, verify_segments)
 from tspfl_sim.model import Robot
+from tspfl_sim.simulator import period_steps
 
 # Outcome codes; the same values as tspfl_msgs/srv/PlanSwingUp ERROR_*.
 ERROR_NONE = 0
@@ -42,6 +44,18 @@ class VerifyOptions:
     # the plan's own feedback (feedback.py), designed once (a) has passed:
     # check (b) and the controller use it
     feedback: FeedbackOptions = field(default_factory=FeedbackOptions)
+
+    def validate(self) -> 'VerifyOptions':
+        """Return self, or raise ValueError naming the bad field."""
+        period_steps(self.fine_step, self.control_period,
+                     names=('verify.fine_step', 'verify.control_period'))
+        for name in ('segment_tolerance', 'hold'):
+            x = getattr(self, name)
+            if not (math.isfinite(x) and x >= 0.0):
+                raise ValueError(f'verify.{name}: must be finite and >= 0, '
+                                 f'got {x!r}')
+        self.feedback.validate()
+        return self
 
 
 @dataclass
@@ -89,6 +103,7 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
     opts.validate()
+    verify.validate()
     if attempts < 1:
         raise ValueError(f'attempts: must be >= 1, got {attempts}')
     outcome, used = None, seed

@@ -124,16 +124,19 @@ def check_command(robot: Robot, names: Sequence[str],
     return CommandChecker(robot).check(names, efforts)
 
 
-def period_steps(physics_step: float, period: float) -> int:
-    """How many physics steps make one period; refuses non-multiples."""
+def period_steps(physics_step: float, period: float, *,
+                 names=('physics_step', 'publish_period')) -> int:
+    """How many physics steps make one period; refuses non-multiples.
+    ``names``: the two parameters' names, for the error."""
+    step_name, period_name = names
     if not (math.isfinite(physics_step) and physics_step > 0):
-        raise ValueError(f'physics_step: must be > 0 s, got {physics_step}')
+        raise ValueError(f'{step_name}: must be > 0 s, got {physics_step}')
     if not (math.isfinite(period) and period > 0):
-        raise ValueError(f'publish_period: must be > 0 s, got {period}')
+        raise ValueError(f'{period_name}: must be > 0 s, got {period}')
     k = round(period / physics_step)
     if k < 1 or abs(k * physics_step - period) > 1e-9 * period:
-        raise ValueError(f'publish_period: {period} s is not a whole multiple '
-                         f'of physics_step {physics_step} s')
+        raise ValueError(f'{period_name}: {period} s is not a whole multiple '
+                         f'of {step_name} {physics_step} s')
     return int(k)
 
 
