@@ -1,6 +1,7 @@
 """The planner node as its own process, called over DDS from other processes."""
 
 import json
+import math
 import re
 
 import pytest
@@ -54,6 +55,14 @@ def test_plan_over_dds_is_verified(launch, tmp_path):
     assert plan['statistics']['goal_level_reached'] >= 1
     assert plan['statistics']['final_goal_error'] < 0.1
     assert plan['time'] == sorted(plan['time'])
+    # the plan's own feedback came with it: one 1 x 4 gain per period
+    # (the Acrobot's theta_com task) over the plan's duration
+    assert re.search(r"^feedback: \d+ gain values, one gain per 2 ms", text,
+                     re.M), text
+    period = plan['feedback_period']
+    assert period == 0.002
+    assert len(plan['feedback_gains']) == 4 * math.ceil(
+        plan['time'][-1] / period - 1e-9)
     # the verified plan was published on /plan, transient-local: a late
     # subscriber still receives it
     listener = launch.script(HELPERS / 'plan_listener.py', '--timeout', '30')

@@ -60,6 +60,10 @@ def plan_to_dict(plan) -> dict:
         'y': [list(p.y) for p in ts.points],
         'y_dot': [list(p.y_dot) for p in ts.points],
         'y_ddot': [list(p.y_ddot) for p in ts.points],
+        # the plan's own feedback: gains (k, p, 2n) row-major, one per
+        # period (empty: none)
+        'feedback_period': plan.feedback_period,
+        'feedback_gains': list(plan.feedback_gains),
         'statistics': {
             'nodes_simulated': st.nodes_simulated,
             'depth_reached': st.depth_reached,
@@ -90,6 +94,10 @@ def summary(resp) -> str:
             f'{st.final_r_com_ratio:.2f} of straight',
             'max |q_i| along the plan (rad): '
             + ' '.join(f'{x:.2f}' for x in st.max_joint_winding),
+            (f"feedback: {len(resp.plan.feedback_gains)} gain values, one "
+             f"gain per {resp.plan.feedback_period * 1e3:g} ms (the plan's "
+             f"time-varying LQR)" if len(resp.plan.feedback_gains)
+             else 'feedback: none (PD on y)'),
             f'verified: segments {v.segments_ok} (max error '
             f'{v.segment_max_error:.1e}), closed loop {v.closed_loop_ok} '
             f'(level {v.closed_loop_goal_level})',
