@@ -44,7 +44,7 @@ def batch_refs(refs):
     ('AAAAA', 'com_polar'), ('PA', 'theta_com'), ('PAAAA', 'theta_end')])
 @pytest.mark.parametrize('feedforward', [True, False])
 def test_batch_law_is_the_tracking_law(pattern, task_name, feedforward):
-    """closed_loop_torque at B states = tracking_control with the plan's
+    """tracking_torque_batch at B states = tracking_control with the plan's
     gain (v = y_d'' - K dx) at each, unclipped."""
     rng = np.random.default_rng(3)
     robot = Robot.from_pattern(pattern)
@@ -58,7 +58,7 @@ def test_batch_law_is_the_tracking_law(pattern, task_name, feedforward):
                   for r in refs])
     dv = np.array([-r.K @ (x - np.concatenate([r.q, r.dq]))
                    for r, x in zip(refs, X)])
-    tau, G = feedback.closed_loop_torque(p, task_name, X, batch_refs(refs),
+    tau, G = feedback.tracking_torque_batch(p, task_name, X, batch_refs(refs),
                                          dv, gains)
     for k, r in enumerate(refs):
         out = tracking_control(robot, task, X[k, :n], X[k, n:], r, gains,

@@ -161,15 +161,18 @@ def _null_space_torque(law, dr) -> np.ndarray:
     return law.Mbar @ (dr - law.Q @ (law.Jbar @ dr))
 
 
-def _error_and_v(task: TaskSpace, ref: Reference, y, dy, kp, kd):
+def _error_and_v(task: TaskSpace, ref: Reference, y, dy, kp, kd, dx=None):
     """(y_d - y with angle errors wrapped, v = y_d'' + Kd (y_d' - y') +
     Kp (y_d - y)): task_error and pd_task_acceleration with the error
-    computed once (the same operations, so the same bits)."""
+    computed once (the same operations, so the same bits). With ``dx``
+    (x - x_d, 2n) v is the plan's feedback y_d'' - K dx instead."""
     err = ref.y - y
     periodic = _periodic_mask(task)
     if periodic.size == err.size:
         err = np.where(periodic, np.pi - np.mod(np.pi - err, 2.0 * np.pi),
                        err)
+    if dx is not None:
+        return err, ref.ddy - ref.K @ dx
     return err, ref.ddy + kd * (ref.dy - dy) + kp * err
 
 
@@ -204,11 +207,9 @@ def tracking_control(robot: Robot, task: TaskSpace, q, dq, ref: Reference,
                   rank_threshold=gains.rank_threshold)
     ts = law.task
     kp, kd = _gain_arrays(gains)
-    error, v = _error_and_v(task, ref, ts.y, ts.dy, kp, kd)
     plan_feedback = ref.K is not None and gains.plan_feedback
-    if plan_feedback:
-        n = robot.n
-        v = ref.ddy - (ref.K[:, :n] @ (q - ref.q) + ref.K[:, n:] @ (dq - ref.dq))
+    dx = np.concatenate((q - ref.q, dq - ref.dq)) if plan_feedback else None
+    error, v = _error_and_v(task, ref, ts.y, ts.dy, kp, kd, dx)
     if gains.feedforward:
         # tau_d + law(v, ddq2_ref) - law(y_d'', q2_d''): see the docstring
         tau_a = ref.tau[act] + law.G @ (v - ref.ddy)

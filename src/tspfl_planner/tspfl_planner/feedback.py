@@ -134,11 +134,15 @@ def _linearize(p, task, ref, gains, h, steps):
         dv[:, 1 + 4 * n + 2 * j, j] = _EPS
         dv[:, 2 + 4 * n + 2 * j, j] = -_EPS
     rep = {k: np.repeat(v, width, 0) for k, v in ref.items()}
-    tau, G = closed_loop_torque(p, task, X.reshape(-1, 2 * n), rep,
-                                dv.reshape(-1, dim), gains)
-    q, dq = X.reshape(-1, 2 * n)[:, :n], X.reshape(-1, 2 * n)[:, n:]
-    for _ in range(steps):
-        q, dq = _rk4_batch(p, q, dq, tau, h)
+    X = X.reshape(-1, 2 * n)
+    tau, G = tracking_torque_batch(p, task, X, rep, dv.reshape(-1, dim),
+                                   gains)
+    # the period: RK4 at h, torque held (the search's batch RK4, no
+    # constraints)
+    free = np.full(n, np.inf)
+    q, dq, _, _, _ = kernels.simulate_batch(
+        p, X[:, :n], X[:, n:], tau, duration=h * steps, substep=h,
+        integrator='rk4', lower=-free, upper=free)
     out = np.hstack([q, dq]).reshape(count, width, 2 * n)
     plus, minus = out[:, 1:1 + 4 * n:2], out[:, 2:2 + 4 * n:2]
     A = np.swapaxes((plus - minus) / (2 * _EPS), 1, 2)
@@ -147,7 +151,7 @@ def _linearize(p, task, ref, gains, h, steps):
     return A, B, G.reshape(count, width, *G.shape[1:])[:, 0]
 
 
-def closed_loop_torque(p, task, X, ref, dv, gains: TrackingGains):
+def tracking_torque_batch(p, task, X, ref, dv, gains: TrackingGains):
     """The tracking law (tspfl_controller.tracking.tracking_control, its
     plan-feedback form v = y_d'' + dv, unclipped) at B states X (B, 2n)
     with references ``ref`` (arrays of B rows), vectorized: (tau (B, n),
@@ -183,17 +187,3 @@ def closed_loop_torque(p, task, X, ref, dv, gains: TrackingGains):
     tau = np.zeros((X.shape[0], n))
     tau[:, A_] = tau_a
     return tau, G
-
-
-def _rk4_batch(p, q, dq, tau, h):
-    """One classical RK4 step of B states, torque held."""
-    acc = kernels.forward_dynamics_batch
-    a1 = acc(p, q, dq, tau)
-    a2 = acc(p, q + 0.5 * h * dq, dq + 0.5 * h * a1, tau)
-    v2 = dq + 0.5 * h * a1
-    a3 = acc(p, q + 0.5 * h * v2, dq + 0.5 * h * a2, tau)
-    v3 = dq + 0.5 * h * a2
-    a4 = acc(p, q + h * v3, dq + h * a3, tau)
-    v4 = dq + h * a3
-    return (q + (h / 6.0) * (dq + 2.0 * v2 + 2.0 * v3 + v4),
-            dq + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
