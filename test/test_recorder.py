@@ -388,8 +388,14 @@ def test_write_error_stops_recording_and_nothing_else_breaks(launch, tmp_path):
     full disk; the node says so, stops recording, keeps running; the bag as
     of the last checkpoint still reads; the publisher notices nothing."""
     bag = tmp_path / 'full'
+    # checkpoints every 50 ms (~50 states, ~15 kB each): several reach the
+    # file before the limit does, so the bag holds /joint_states. With the
+    # default 1 s, the first checkpoint after the topic appeared could carry
+    # a whole second of the 1 kHz burst (~300 kB) and fail, leaving a
+    # readable bag without the topic (a fresh-clone CI run, session 4).
     argv = ['prlimit', f'--fsize={100_000}', RECORD, '-o', bag, '--ros-args',
-            '-p', 'log_checkpoints:=true', '-p', 'compression:=none']
+            '-p', 'log_checkpoints:=true', '-p', 'compression:=none',
+            '-p', 'flush_period:=0.05']
     rec = launch.command(argv, name='recorder_full')
     rec.wait_for_output(r'tspfl_record: recording to', timeout=60.0)
     pub = launch.script(HELPERS / 'joint_state_pub.py', '--count', '4000', '--rate', '1000')
