@@ -34,11 +34,6 @@ def random_reference(robot, rng, p=2):
                      tau=tau, K=rng.normal(0.0, 3.0, (p, 2 * n)))
 
 
-def batch_refs(refs):
-    return {name: np.array([getattr(r, name) for r in refs])
-            for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
-
-
 @pytest.mark.parametrize('pattern, task_name', [
     ('PAAAA', 'com_polar'), ('PAPAA', 'com_polar'), ('PAPAP', 'com_polar'),
     ('AAAAA', 'com_polar'), ('PA', 'theta_com'), ('PAAAA', 'theta_end')])
@@ -58,8 +53,9 @@ def test_batch_law_is_the_tracking_law(pattern, task_name, feedforward):
                   for r in refs])
     dv = np.array([-r.K @ (x - np.concatenate([r.q, r.dq]))
                    for r, x in zip(refs, X)])
-    tau, G = feedback.tracking_torque_batch(p, task_name, X, batch_refs(refs),
-                                         dv, gains)
+    tau, G = feedback.tracking_torque_batch(p, task_name, X,
+                                            feedback.stack_references(refs),
+                                            dv, gains)
     for k, r in enumerate(refs):
         out = tracking_control(robot, task, X[k, :n], X[k, n:], r, gains,
                                clip=False)
@@ -81,7 +77,8 @@ def test_linearization_matches_pinocchio_finite_differences(feedforward):
     gains = TrackingGains(feedforward=feedforward)
     n = robot.n
     refs = [random_reference(robot, rng) for _ in range(3)]
-    A, B, _ = feedback._linearize(p, 'com_polar', batch_refs(refs), gains,
+    A, B, _ = feedback._linearize(p, 'com_polar',
+                                  feedback.stack_references(refs), gains,
                                   1e-3, 2)
 
     def period_map(r, x):
@@ -180,7 +177,6 @@ def test_plan_feedback_off_means_pd():
     assert np.array_equal(off.tau_unclipped, pd.tau_unclipped)
     assert with_k.plan_feedback and not off.plan_feedback and not pd.plan_feedback
     assert not np.allclose(with_k.v, pd.v)
-    n = robot.n
     assert np.allclose(with_k.v, r.ddy - r.K @ np.concatenate(
         [q - r.q, dq - r.dq]))
 
@@ -197,9 +193,8 @@ def test_feedback_options_are_validated_by_name():
 
 def test_gains_survive_the_plan_message_in_the_robots_joint_order():
     from msg_samples import make_plan
-    from tspfl_sim.model import Robot as R
     msg = make_plan(seed=4)
-    robot = R.from_pattern(msg.joint_pattern)
+    robot = Robot.from_pattern(msg.joint_pattern)
     n = robot.n
     sent = np.array(msg.feedback_gains).reshape(-1, 2, 2 * n)
     # the message lists the joints reversed: the reader must reorder

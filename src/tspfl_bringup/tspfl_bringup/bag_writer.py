@@ -278,8 +278,12 @@ class BagWriter:
         return (self.state == 'recording'
                 and time.monotonic() - self._last_checkpoint
                 >= self.flush_period
-                and (self._span.count != self._saved_span.count
-                     or len(self.topics) != len(self._saved_names)))
+                and self._has_unsaved())
+
+    def _has_unsaved(self) -> bool:
+        """Messages or topics added since the last checkpoint."""
+        return (self._span.count != self._saved_span.count
+                or len(self.topics) != len(self._saved_names))
 
     def _info(self, span: _Span, counts: Dict[str, int], state: str) -> dict:
         return bf.bag_metadata(
@@ -294,8 +298,7 @@ class BagWriter:
         """Make everything written so far durable as a finished bag (see the
         module docstring). Raises BagWriteError (and stops the bag)."""
         self._check_open()
-        if not force and not (self._span.count != self._saved_span.count
-                              or len(self.topics) != len(self._saved_names)):
+        if not force and not self._has_unsaved():
             return
         t0 = time.monotonic()
         counts = {name: t.count for name, t in self.topics.items()}

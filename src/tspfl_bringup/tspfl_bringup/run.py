@@ -104,12 +104,12 @@ class ClosedLoopRun:
             if self.args.duration <= 0 and self.plan_durations:
                 self.end = max(self.end, t + self.plan_durations[-1]
                                + self.args.hold)
-        if msg.mode == ControllerState.MODE_TRACKING and msg.y_desired:
-            self.tracking_reports[0] += 1
-            self.tracking_reports[1] += bool(msg.plan_feedback)
         if msg.mode in (ControllerState.MODE_TRACKING,
                         ControllerState.MODE_HOLDING) and msg.y_desired:
             self.ref[t] = list(msg.y_desired)
+            if msg.mode == ControllerState.MODE_TRACKING:
+                self.tracking_reports[0] += 1
+                self.tracking_reports[1] += bool(msg.plan_feedback)
         self.attempts = max(self.attempts, msg.replan_attempts)
 
     def on_plan(self, msg):

@@ -398,11 +398,12 @@ class ControllerNode(Node):
         self.mode = TRACKING
         self.status = f'tracking a {tracked.duration:.2f} s plan ({source})'
         traj = tracked.trajectory
-        fb = ("the plan's feedback gains (time-varying LQR)"
-              if traj.feedback_gains is not None
-              and self.gains.plan_feedback else 'PD on y')
-        if fb != 'PD on y' and abs(traj.feedback_period * 1e9
-                                   - self.period_ns) > 1.0:
+        with_gains = (traj.feedback_gains is not None
+                      and self.gains.plan_feedback)
+        fb = ("the plan's feedback gains (time-varying LQR)" if with_gains
+              else 'PD on y')
+        if with_gains and abs(traj.feedback_period * 1e9
+                              - self.period_ns) > 1.0:
             self.get_logger().warning(
                 f"the plan's feedback gains were designed for a "
                 f'{traj.feedback_period * 1e3:g} ms control period, this '

@@ -17,7 +17,8 @@ from typing import Tuple
 import numpy as np
 
 from tspfl_controller.task_space import TASK_SPACES, PointPolar, make_task_space
-from tspfl_controller.tracking import ReferenceTrajectory
+from tspfl_controller.tracking import (ReferenceTrajectory,
+                                       feedback_gain_count)
 from tspfl_sim.model import Robot
 
 
@@ -85,7 +86,7 @@ def _feedback(msg, p: int, n: int, order, duration: float):
     if not np.all(np.isfinite(K)):
         raise PlanError('feedback_gains: holds NaN or inf')
     K = K.reshape(-1, p, 2 * n)
-    need = max(1, math.ceil(duration / period - 1e-9))
+    need = feedback_gain_count(duration, period)
     if K.shape[0] != need:
         raise PlanError(f'feedback_gains: {K.shape[0]} gains of '
                         f'{period} s, but the {duration:.3f} s plan needs '

@@ -141,6 +141,12 @@ class ReferenceTrajectory:
                          x[3 * p + 2 * n:], self.tau[i], K)
 
 
+def feedback_gain_count(duration: float, period: float) -> int:
+    """How many feedback gains a plan of ``duration`` s has at one per
+    ``period`` s (the last one may be held for less than a period)."""
+    return max(1, math.ceil(duration / period - 1e-9))
+
+
 @dataclass(frozen=True)
 class TrackingOutput:
     tau: np.ndarray          # (n,) N m applied (clipped), 0 on passive joints

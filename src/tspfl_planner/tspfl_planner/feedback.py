@@ -20,8 +20,8 @@ run it:
     Q = diag(q_weight, dq_weight),    R_k = torque_weight G_k' G_k + eps I
 
 (G_k: the actuated torque per unit of v at the plan's state, so R_k charges
-torque, N m, not task acceleration), by the backward Riccati recursion from
-S_N = Q. A_k and B_k are central differences of that period map, computed
+torque, N m, not task acceleration; eps = ``regularization``), by the
+backward Riccati recursion from S_N = Q. A_k and B_k are central differences of that period map, computed
 for all periods at once with the closed-form batch kernels (kernels.py,
 tested against Pinocchio); the plan's check (b) then simulates the result
 with Pinocchio, so a wrong gain shows up there as a failed check.
@@ -34,14 +34,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tspfl_controller.tracking import ReferenceTrajectory, TrackingGains
+from tspfl_controller.tracking import (ReferenceTrajectory, TrackingGains,
+                                       feedback_gain_count)
 from tspfl_planner import kernels
 from tspfl_planner.search import PLANNING_TASKS
 from tspfl_sim.simulator import period_steps
 
 #: central-difference step (rad, rad/s and task acceleration units)
 _EPS = 1e-6
-#: control periods linearized per batch (keeps the arrays to ~100 MB)
+#: control periods linearized per batch (bounds the batch arrays: 400
+#: periods x (4n + 2p + 1) perturbed states)
 _CHUNK = 400
 
 
@@ -82,10 +84,8 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     p = params or kernels.chain_params(robot)
     steps = period_steps(physics_step, period,
                          names=('verify.fine_step', 'verify.control_period'))
-    count = max(1, int(math.ceil(traj.duration / period - 1e-9)))
-    refs = [traj.at(i * period) for i in range(count)]
-    ref = {name: np.array([getattr(r, name) for r in refs])
-           for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
+    count = feedback_gain_count(traj.duration, period)
+    ref = stack_references([traj.at(i * period) for i in range(count)])
     n, dim = robot.n, ref['y'].shape[1]
     A = np.empty((count, 2 * n, 2 * n))
     B = np.empty((count, 2 * n, dim))
@@ -99,6 +99,13 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     R = (options.torque_weight * np.swapaxes(G, 1, 2) @ G
          + options.regularization * np.eye(dim))
     return lqr_gains(A, B, Q, R)
+
+
+def stack_references(refs) -> dict:
+    """Reference samples as arrays of rows, by field (y, dy, ddy, q, dq,
+    ddq, tau): what :func:`tracking_torque_batch` takes."""
+    return {name: np.array([getattr(r, name) for r in refs])
+            for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
 
 
 def lqr_gains(A, B, Q, R) -> np.ndarray:

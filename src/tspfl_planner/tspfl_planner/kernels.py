@@ -179,7 +179,7 @@ def node_maps(p: ChainParams, q, dq, *, point='com', coords=('angle', 'radius'),
         G, _ = _damped_right_pinv(A, damping)
         g = -(G @ b[..., None])[..., 0]
         # rank(A) = rank(Jbar) since Mbar is invertible; report Jbar's margin
-        Jbar = _jbar(M, J, P, A_) if P.size else J[:, :, A_]
+        Jbar = eliminate_passive_batch(M, bias, J, drift, P, A_)[0]
         sigma = np.linalg.svd(Jbar, compute_uv=False)[:, -1]
         return NodeMaps(G, g, y, dy, sigma)
     if law != 'min_norm':
@@ -205,11 +205,6 @@ def eliminate_passive_batch(M, bias, J, drift, P, A_):
     k = (M11inv @ bias[:, P, None])[..., 0]
     return (J2 - J1 @ K, -drift + (J1 @ k[..., None])[..., 0],
             M22 - M21 @ K, bias[:, A_] - (M21 @ k[..., None])[..., 0])
-
-
-def _jbar(M, J, P, A_):
-    M11inv = np.linalg.inv(M[:, P][:, :, P])
-    return J[:, :, A_] - J[:, :, P] @ (M11inv @ M[:, P][:, :, A_])
 
 
 # --- child simulation: numba, parallel over children -------------------------
