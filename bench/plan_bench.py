@@ -6,8 +6,11 @@
 
 Prints, per configuration: how many seeds the search brought to goal level
 1, 2, 3 ("found"), how many plans passed both checks (segments and closed
-loop: "verified"), median and worst wall time of the search, children
-simulated, simulations per second and the ratio to the paper's ~1.9 million.
+loop: "verified"), median and worst wall time of the search, median wall
+time of the whole request (search, plan and both checks), children
+simulated (with the default lazy evaluation, only those Algorithm 2 could
+keep: see tspfl_planner.search._evaluate_depth), simulations per second and
+the ratio to the paper's ~1.9 million.
 Targets (issue 4), PAAAA at level 1: under 10 s median at the paper's N, K,
 D; under 1 s with tuned settings. Timings on a shared 2-core machine vary
 (+-40 %); compare rows of the same run.
@@ -31,14 +34,17 @@ PAPER_SIMULATIONS = 1.9e6
 
 TUNED = SearchOptions()                       # the paper's energy metric
 COM = TUNED.with_overrides(energy='com')      # COM-energy metric
+EVERY = COM.with_overrides(evaluation='all')  # every child simulated
 LITERAL = SearchOptions.paper_literal()
 #: (label, pattern, options, robot keyword arguments); "tuned" rows use the
 #: search settings of config/<robot>.yaml
 CONFIGS = [
     ('AAAAA tuned (COM energy)', 'AAAAA', COM, {}),
+    ('AAAAA COM, every child', 'AAAAA', EVERY, {}),
     ('AAAAA total energy', 'AAAAA', TUNED, {}),
     ('AAAAA paper-literal', 'AAAAA', LITERAL, {}),
     ('PAAAA tuned (COM energy)', 'PAAAA', COM, {}),
+    ('PAAAA COM, every child', 'PAAAA', EVERY, {}),
     ('PAAAA total energy', 'PAAAA', TUNED, {}),
     ('PAAAA paper-literal', 'PAAAA', LITERAL, {}),
     ('PAAAA fast (N=5, K=4, COM)', 'PAAAA',
@@ -51,8 +57,10 @@ CONFIGS = [
      COM.with_overrides(actions_per_dim=5, branching=8.0, goal_headroom=0.2,
                         tolerance=1e-4), {}),
     ('PAPAA tuned (COM energy)', 'PAPAA', COM, {}),
+    ('PAPAA COM, every child', 'PAPAA', EVERY, {}),
     ('PAPAA paper-literal', 'PAPAA', LITERAL, {}),
     ('PAPAP tuned (COM energy)', 'PAPAP', COM, {}),
+    ('PAPAP COM, every child', 'PAPAP', EVERY, {}),
     ('PAPAP paper-literal', 'PAPAP', LITERAL, {}),
     ('PAAAA level 2 (COM energy)', 'PAAAA', COM.with_overrides(
         depth_limit=200, goal=TUNED.goal.__class__(level=2)), {}),
@@ -97,6 +105,7 @@ def run(label, pattern, opts, robot_kw, seeds, max_time):
 def table(results):
     head = (f'{"configuration":32s} {"seeds":>5s} {"L1":>3s} {"L2":>3s} '
             f'{"L3":>3s} {"verif":>5s} {"median s":>8s} {"worst s":>8s} '
+            f'{"total s":>7s} '
             f'{"sims (med)":>10s} {"cand/depth":>10s} {"sims/s":>8s} '
             f'{"/1.9M":>6s} {"wind":>5s}')
     lines = [head, '-' * len(head)]
@@ -109,12 +118,15 @@ def table(results):
             f'{label:32s} {len(rows):5d} {count[0]:3d} {count[1]:3d} '
             f'{count[2]:3d} {sum(r["verified"] for r in rows):5d} '
             f'{statistics.median(times):8.1f} {max(times):8.1f} '
+            f'{statistics.median(r["wall"] for r in rows):7.1f} '
             f'{sims:10.0f} '
             f'{statistics.median(r["per_depth"] for r in rows):10.0f} '
             f'{rate:8.0f} {sims / PAPER_SIMULATIONS:6.2f} '
             f'{statistics.median(r["winding"] for r in rows):5.1f}')
     lines.append('L1..L3: seeds whose search reached goal level 1..3; verif: '
                  'plans that passed the segment and closed-loop checks; '
+                 'median/worst s: the search; total s: median of the whole '
+                 'request with both checks; '
                  'cand/depth: node-action pairs per depth (B N^p, whatever '
                  'the number of links); wind: median largest |q_i| (i >= 2, '
                  'rad) along the plan.')

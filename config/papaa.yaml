@@ -54,6 +54,7 @@ planner:
     search.max_joint_speed: 0.0           # rad/s, forbid faster joints along every step (0 = no limit)
     search.max_time: 180.0                # s, wall-clock budget of a request (all attempts together)
     search.goal_headroom: 0.5             # the search aims at theta_tolerance * (1 - this)
+    search.evaluation: lazy               # 'all' (the paper's: every child simulated and goal-tested) or 'lazy' (only the children Algorithm 2 could keep)
     search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
     search.internal_weight: 0.0           # metric weight of (E - E_com) / E_goal: the links' motion about the COM
     goal.level: 1                         # goal level searched for by default: 1, 2 or 3

@@ -10,6 +10,7 @@ from tspfl_planner.goals import GoalSpec, goal_levels
 from tspfl_planner.plan import densify
 from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_NONE, ERROR_TIMEOUT,
                                     plan_swing_up)
+from tspfl_planner import search as search_module
 from tspfl_planner.search import SearchOptions, prune, search
 from tspfl_planner.verify import verify_segments
 from tspfl_sim.dynamics import rk4_step
@@ -25,6 +26,7 @@ SMALL = SearchOptions(actions_per_dim=5, depth_limit=6, nodes_per_depth=40)
     ('torque_margin', 1.0), ('substep', 1.0), ('law', 'fastest'),
     ('action_grid', 'random'), ('task', 'collocated'),
     ('action_half_width', (1.0,)), ('max_time', -1.0),
+    ('evaluation', 'some'),
 ])
 def test_absurd_options_are_refused_by_name(field, value):
     with pytest.raises(ValueError, match=field):
@@ -48,13 +50,71 @@ def test_paper_defaults_cost():
 def test_pruning_keeps_b_and_prefers_the_closest():
     rng = np.random.default_rng(0)
     cost = np.linspace(0.0, 1.0, 1000)
-    kept = prune(rng, cost, 100, alpha=1.0)
+    kept = prune(rng.uniform(size=1000), cost, 100, alpha=1.0)
     assert kept.size == 100 and np.unique(kept).size == 100
     # alpha = 1: key = H/2 * U, biased toward low cost
     assert np.mean(cost[kept]) < 0.4
     # small alpha: nearly uniform, the kept set spans the range
-    kept = prune(rng, cost, 100, alpha=0.05)
+    kept = prune(rng.uniform(size=1000), cost, 100, alpha=0.05)
     assert 0.35 < np.mean(cost[kept]) < 0.65
+
+
+def _captured_depth(monkeypatch, robot, opts, seed):
+    """The arguments of the last depth's evaluation in a search."""
+    calls = []
+    real = search_module._evaluate_depth
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+    monkeypatch.setattr(search_module, '_evaluate_depth', spy)
+    z = np.zeros(robot.n)
+    search(robot, z, z, opts, seed=seed)
+    return real, calls[-1]
+
+
+@pytest.mark.parametrize('pattern,seed', [('PAAAA', 3), ('PAPAA', 1)])
+def test_lazy_evaluation_simulates_every_child_algorithm_2_could_keep(
+        monkeypatch, pattern, seed):
+    """At a real depth (paper's N and K), 'lazy' simulates a fraction of the
+    children and keeps exactly the B that Algorithm 2 keeps among all of
+    them, ranked with its normalization (H clipped to [0, 1] for the others,
+    which only raises their keys)."""
+    robot = Robot.from_pattern(pattern)
+    opts = SearchOptions(energy='com', depth_limit=12)
+    evaluate, (o, B, u, simulate, assess) = _captured_depth(
+        monkeypatch, robot, opts, seed)
+    lazy = evaluate(o, B, u, simulate, assess)
+    full = evaluate(o.with_overrides(evaluation='all'), B, u, simulate,
+                    assess)
+    assert full.simulated == u.size
+    assert lazy.simulated < 0.3 * u.size
+    assert lazy.alive.size >= B
+    # the lazily simulated children are the same children, bit for bit
+    pos = {c: k for k, c in enumerate(full.idx)}
+    common = np.array([pos[c] for c in lazy.idx])
+    np.testing.assert_array_equal(full.q[common], lazy.q)
+    np.testing.assert_array_equal(full.dq[common], lazy.dq)
+    kept = lazy.idx[lazy.alive][prune(u[lazy.idx[lazy.alive]], lazy.cost, B,
+                                      o.pruning_alpha)]
+    lo, hi = lazy.cost.min(), lazy.cost.max()
+    H = np.clip(1.0 - (full.cost - lo) / (hi - lo), 0.0, 1.0)
+    alpha = o.pruning_alpha
+    key = (alpha * H / 2 + 1 - alpha) * u[full.idx[full.alive]]
+    best = full.idx[full.alive][np.argsort(-key)[:B]]
+    assert set(best) == set(kept)
+
+
+def test_lazy_and_full_evaluation_both_reach_the_acrobot_goal():
+    robot = Robot.from_pattern('PA')
+    z = np.zeros(robot.n)
+    opts = SearchOptions(task='theta_com', action_half_width=(1.5,),
+                         depth_limit=200)
+    lazy = search(robot, z, z, opts, seed=0)
+    full = search(robot, z, z, opts.with_overrides(evaluation='all'), seed=0)
+    assert lazy.found and full.found
+    assert lazy.stats.children_simulated < full.stats.children_simulated
+    assert full.stats.children_simulated == full.stats.children_feasible
 
 
 def test_same_seed_same_plan_other_seed_other_plan():
@@ -92,7 +152,7 @@ def test_fixed_grid_from_rest_cannot_move():
     z = np.zeros(robot.n)
     lit = SearchOptions.paper_literal(depth_limit=3)
     res = search(robot, z, z, lit, seed=0)
-    ok = res.stats.children_simulated / max(res.stats.candidates, 1)
+    ok = res.stats.children_feasible / max(res.stats.candidates, 1)
     assert ok < 0.2
 
 

@@ -72,6 +72,8 @@ SEARCH_DESCRIPTIONS = {
     'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '
                        'limit)',
     'max_time': 's, default wall-clock budget of one search',
+    'evaluation': "'all' (the paper's: every child simulated and goal-tested)"
+                  " or 'lazy' (only the children Algorithm 2 could keep)",
     'goal_headroom': 'the search aims at theta_tolerance * (1 - this) (and a '
                      'slightly larger r_com), in [0, 1)',
     'internal_weight': "metric weight of (E - E_com) / E_goal, the energy "

@@ -73,6 +73,7 @@ class SearchOptions:
     max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
     max_time: float = 60.0              # s of wall time, then give up
     goal_headroom: float = 0.5          # aim inside the goal: see search()
+    evaluation: str = 'lazy'            # 'all' (the paper's) | 'lazy': see _evaluate_depth
     goal: GoalSpec = field(default_factory=GoalSpec)
 
     @classmethod
@@ -81,7 +82,7 @@ class SearchOptions:
         base = dict(action_grid='fixed', law='min_norm', integrator='rk4',
                     substep=0.01, substep_angle=float('inf'),
                     action_half_width=(20.0, 10.0), torque_margin=0.0,
-                    goal_headroom=0.0)
+                    goal_headroom=0.0, evaluation='all')
         base.update(kw)
         return cls(**base)
 
@@ -108,6 +109,8 @@ class SearchOptions:
             bad('integrator', "must be 'dopri5' or 'rk4'")
         if not (np.isfinite(self.tolerance) and 0 < self.tolerance <= 0.1):
             bad('tolerance', 'must be in (0, 0.1] (rad, rad/s)')
+        if self.evaluation not in ('all', 'lazy'):
+            bad('evaluation', "must be 'all' or 'lazy'")
         if self.energy not in ('total', 'com', 'both'):
             bad('energy', "must be 'total', 'com' or 'both'")
         if self.action_grid not in ('least_torque', 'feasible', 'fixed'):
@@ -166,7 +169,8 @@ class SearchOptions:
 
 @dataclass
 class SearchStats:
-    children_simulated: int = 0       # candidates that passed the torque check
+    children_feasible: int = 0        # candidates that passed the torque check
+    children_simulated: int = 0       # of those, simulated (all, or lazily)
     candidates: int = 0               # node-action pairs considered
     nodes_per_depth: List[int] = field(default_factory=list)  # kept
     depth_reached: int = 0
@@ -265,16 +269,101 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, dcom,
     return cost
 
 
-def prune(rng, cost, keep: int, alpha: float) -> np.ndarray:
-    """Algorithm 2: indices of the ``keep`` leaves to keep.
-
-    H in [0, 1] is the cost normalized (1 = closest); leaves are ranked by
-    (alpha * H / 2 + (1 - alpha)) * U, U ~ Uniform(0, 1), best first.
-    """
+def pruning_keys(u, cost, alpha: float) -> np.ndarray:
+    """Algorithm 2's ranking keys (alpha H / 2 + 1 - alpha) U of leaves with
+    uniform draws ``u`` and metric ``cost``: H in [0, 1] is the cost
+    normalized over the leaves (1 = closest). Higher keys rank first."""
     lo, hi = cost.min(), cost.max()
     H = 1.0 - (cost - lo) / (hi - lo) if hi > lo else np.ones_like(cost)
-    key = (alpha * H / 2.0 + (1.0 - alpha)) * rng.uniform(size=cost.size)
+    return (alpha * H / 2.0 + (1.0 - alpha)) * u
+
+
+def prune(u, cost, keep: int, alpha: float) -> np.ndarray:
+    """Algorithm 2: indices of the ``keep`` leaves of highest key, given
+    each leaf's uniform draw ``u`` (see :func:`pruning_keys`)."""
+    key = pruning_keys(u, cost, alpha)
     return np.argpartition(-key, keep - 1)[:keep]
+
+
+@dataclass
+class _Children:
+    """The simulated children of one depth that stayed within the
+    constraints: ``idx`` into the depth's candidates, their end states (or
+    goal states), goal levels, and which of them (``alive``) go on to the
+    pruning, with their metric ``cost``."""
+    idx: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    goal_time: np.ndarray
+    counts: np.ndarray
+    wind: np.ndarray
+    y: np.ndarray
+    levels: np.ndarray
+    alive: np.ndarray
+    cost: np.ndarray
+    simulated: int = 0
+
+
+def _assess(p, opts, aim, idx, q, dq, goal_time, parent_winding, e_goal,
+            r_straight) -> _Children:
+    """Goal levels and metric of simulated children ``idx`` (all within the
+    constraints). A child that met the goal stopped there; one whose level
+    falls short of the request ends there too (it is not alive)."""
+    wind = np.maximum(parent_winding, np.abs(q))
+    y, dy, _, _ = kernels.point_polar_batch(p, q, dq, 'com',
+                                           ('angle', 'radius'))
+    hit = goal_time > 0
+    levels = np.zeros(hit.size, dtype=int)
+    levels[hit] = goal_levels(aim, y[hit, 0], y[hit, 1], r_straight, q[hit],
+                              dq[hit], wind[hit])
+    alive = np.nonzero(~hit)[0]
+    cost = metric(p, opts, q[alive], dq[alive], y[alive], dy[alive], e_goal,
+                  r_straight)
+    return _Children(idx, q, dq, goal_time, None, wind, y, levels, alive,
+                     cost)
+
+
+def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
+                    assess) -> _Children:
+    """Simulate the children of one depth and assess them.
+
+    evaluation='all' (the paper's Algorithm 1) simulates every child.
+    evaluation='lazy' simulates only the children Algorithm 2 could keep:
+    a key is (alpha H / 2 + 1 - alpha) U with H in [0, 1], so a child whose
+    U is too low for even H = 1 to reach the B-th best key among those
+    already simulated can never be kept. Children are simulated in order of
+    falling U, B at a time, until the next one's best possible key is below
+    the B-th best, or one of them reaches the requested goal level. H is
+    normalized over the children simulated, and the goal is tested on them
+    alone: the two ways in which 'lazy' differs from 'all'.
+
+    ``simulate(idx)`` runs ``kernels.simulate_batch`` on candidates ``idx``;
+    ``assess(idx, q, dq, goal_time)`` gives their :class:`_Children`.
+    """
+    C = u.size
+    order = (np.argsort(-u, kind='stable') if opts.evaluation == 'lazy'
+             else np.arange(C))
+    chunk = B if opts.evaluation == 'lazy' else max(C, 1)
+    pos = 0
+    parts = []
+    while True:
+        # the first batch runs even when empty: the arrays get their shapes
+        batch = order[pos:pos + chunk]
+        pos += batch.size
+        q_b, dq_b, ok_b, gt_b, cnt_b = simulate(batch)
+        parts.append((batch[ok_b], q_b[ok_b], dq_b[ok_b], gt_b[ok_b],
+                      cnt_b[ok_b]))
+        idx, q, dq, gt, cnt = (np.concatenate(x) for x in zip(*parts))
+        kids = assess(idx, q, dq, gt)
+        kids.counts, kids.simulated = cnt, pos
+        if pos >= C or np.any(kids.levels >= opts.goal.level):
+            return kids
+        if kids.alive.size >= B:
+            key = pruning_keys(u[idx[kids.alive]], kids.cost,
+                               opts.pruning_alpha)
+            kth = np.partition(key, key.size - B)[key.size - B]
+            if (1.0 - opts.pruning_alpha / 2.0) * u[order[pos]] < kth:
+                return kids
 
 
 def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
@@ -353,37 +442,39 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         feasible = np.all(np.abs(tau_a) <= limits, axis=2)
         stats.candidates += feasible.size
         parent, action = np.nonzero(feasible)
-        stats.children_simulated += parent.size
+        stats.children_feasible += parent.size
         tau = np.zeros((parent.size, n))
         tau[:, p.actuated] = tau_a[parent, action]
-        q_new, dq_new, ok, goal_time, counts = kernels.simulate_batch(
-            p, q[parent], dq[parent], tau, duration=opts.step_duration,
-            substep=opts.substep, integrator=opts.integrator,
-            tolerance=opts.tolerance, angle_step=opts.substep_angle,
-            lower=lower, upper=upper,
-            max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
-            goal_dt=GOAL_CHECK_PERIOD)
-        keep = np.nonzero(ok)[0]
-        if keep.size == 0:
+        # Algorithm 2's uniform draws, one per child, before any simulation
+        u = rng.uniform(size=parent.size)
+        # (the arrays are bound now: the names change at the next depth)
+        kids = _evaluate_depth(
+            opts, B, u, lambda idx, q=q, dq=dq, parent=parent, tau=tau:
+            kernels.simulate_batch(
+                p, q[parent[idx]], dq[parent[idx]], tau[idx],
+                duration=opts.step_duration, substep=opts.substep,
+                integrator=opts.integrator, tolerance=opts.tolerance,
+                angle_step=opts.substep_angle, lower=lower, upper=upper,
+                max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
+                goal_dt=GOAL_CHECK_PERIOD),
+            lambda idx, q_new, dq_new, goal_time, wind=winding[parent]:
+            _assess(p, opts, aim, idx, q_new, dq_new, goal_time, wind[idx],
+                    e_goal, r_straight))
+        stats.children_simulated += kids.simulated
+        if kids.idx.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
             reason = 'no_children'
             break
-        parent, action, tau = parent[keep], action[keep], tau[keep]
-        q_new, dq_new = q_new[keep], dq_new[keep]
-        goal_time = goal_time[keep]
-        counts = counts[keep]
+        parent, action, tau = (parent[kids.idx], action[kids.idx],
+                               tau[kids.idx])
+        u = u[kids.idx]
+        q_new, dq_new, wind_new = kids.q, kids.dq, kids.wind
+        goal_time, counts, levels = kids.goal_time, kids.counts, kids.levels
         v_new = v[parent, action]
-        wind_new = np.maximum(winding[parent], np.abs(q_new))
-        y, dy, _, _ = kernels.point_polar_batch(p, q_new, dq_new, 'com',
-                                               ('angle', 'radius'))
-        hit = goal_time > 0
-        levels = np.zeros(hit.size, dtype=int)
-        levels[hit] = goal_levels(aim, y[hit, 0], y[hit, 1], r_straight,
-                                  q_new[hit], dq_new[hit], wind_new[hit])
         reached = np.nonzero(levels >= opts.goal.level)[0]
         stats.depth_reached = depth
         if reached.size:
-            err = np.abs(wrap(y[reached, 0] - np.pi))
+            err = np.abs(wrap(kids.y[reached, 0] - np.pi))
             order = np.lexsort((err, -levels[reached]))
             pick = reached[order[0]]
             tree.append((parent[[pick]], tau[[pick]], v_new[[pick]],
@@ -396,7 +487,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             reason = 'goal'
             break
         # children stopped at a goal they do not fully meet end here
-        alive = np.nonzero(~hit)[0]
+        alive = kids.alive
         if alive.size == 0:
             message = f'no child left at depth {depth}: NO PATH'
             reason = 'no_children'
@@ -404,10 +495,9 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         parent, tau, v_new = parent[alive], tau[alive], v_new[alive]
         q_new, dq_new, wind_new = q_new[alive], dq_new[alive], wind_new[alive]
         counts = counts[alive]
-        cost = metric(p, opts, q_new, dq_new, y[alive], dy[alive], e_goal,
-                      r_straight)
+        cost = kids.cost
         if alive.size > B:
-            sel = prune(rng, cost, B, opts.pruning_alpha)
+            sel = prune(u[alive], cost, B, opts.pruning_alpha)
         else:
             sel = np.arange(alive.size)
         tree.append((parent[sel], tau[sel], v_new[sel], q_new[sel],
