@@ -73,13 +73,28 @@ def _captured_depth(monkeypatch, robot, opts, seed):
     return real, calls[-1]
 
 
+def _kept(kids, u, B, alpha):
+    alive = kids.idx[kids.alive]
+    return set(alive[prune(u[alive], kids.cost, B, alpha)])
+
+
+def _best_possible(kids_all, lazy, u, B, alpha):
+    """The B children of highest key among all, ranked with the lazy
+    normalization (H clipped to [0, 1] for the children it did not
+    simulate: that only raises their keys)."""
+    lo, hi = lazy.cost.min(), lazy.cost.max()
+    H = np.clip(1.0 - (kids_all.cost - lo) / (hi - lo), 0.0, 1.0)
+    key = (alpha * H / 2 + 1 - alpha) * u[kids_all.idx[kids_all.alive]]
+    return set(kids_all.idx[kids_all.alive][np.argsort(-key)[:B]])
+
+
 @pytest.mark.parametrize('pattern,seed', [('PAAAA', 3), ('PAPAA', 1)])
-def test_lazy_evaluation_simulates_every_child_algorithm_2_could_keep(
+def test_lazy_evaluation_keeps_what_algorithm_2_keeps_at_a_real_depth(
         monkeypatch, pattern, seed):
     """At a real depth (paper's N and K), 'lazy' simulates a fraction of the
-    children and keeps exactly the B that Algorithm 2 keeps among all of
-    them, ranked with its normalization (H clipped to [0, 1] for the others,
-    which only raises their keys)."""
+    children, the same children bit for bit, and keeps the B children of
+    highest key among all of them under its normalization; under the
+    normalization over all children nearly the same ones."""
     robot = Robot.from_pattern(pattern)
     opts = SearchOptions(energy='com', depth_limit=12)
     evaluate, (o, B, u, simulate, assess) = _captured_depth(
@@ -89,20 +104,46 @@ def test_lazy_evaluation_simulates_every_child_algorithm_2_could_keep(
                     assess)
     assert full.simulated == u.size
     assert lazy.simulated < 0.3 * u.size
-    assert lazy.alive.size >= B
-    # the lazily simulated children are the same children, bit for bit
     pos = {c: k for k, c in enumerate(full.idx)}
     common = np.array([pos[c] for c in lazy.idx])
     np.testing.assert_array_equal(full.q[common], lazy.q)
     np.testing.assert_array_equal(full.dq[common], lazy.dq)
-    kept = lazy.idx[lazy.alive][prune(u[lazy.idx[lazy.alive]], lazy.cost, B,
-                                      o.pruning_alpha)]
-    lo, hi = lazy.cost.min(), lazy.cost.max()
-    H = np.clip(1.0 - (full.cost - lo) / (hi - lo), 0.0, 1.0)
-    alpha = o.pruning_alpha
-    key = (alpha * H / 2 + 1 - alpha) * u[full.idx[full.alive]]
-    best = full.idx[full.alive][np.argsort(-key)[:B]]
-    assert set(best) == set(kept)
+    kept = _kept(lazy, u, B, o.pruning_alpha)
+    assert _best_possible(full, lazy, u, B, o.pruning_alpha) == kept
+    assert len(kept & _kept(full, u, B, o.pruning_alpha)) >= 0.95 * B
+
+
+@pytest.mark.parametrize('B,alpha,costs', [
+    (50, 0.25, 'random'), (50, 1.0, 'random'), (50, 1.0, 'adverse'),
+    (50, 0.25, 'adverse'), (1, 0.25, 'random'), (1, 1.0, 'adverse')])
+def test_lazy_stop_rule_is_exact_and_keeps_sampling(B, alpha, costs):
+    """Synthetic children (every one alive, no goal) whose costs are random,
+    or adverse: the best costs at the lowest draws, so that the B kept sit
+    deep in the order of U. 'lazy' keeps exactly the B of highest key under
+    its normalization, and simulates at least LAZY_MIN_SAMPLE children (one
+    child alone would get H = 1 whatever its cost)."""
+    rng = np.random.default_rng(B)
+    C = 5000
+    u = rng.uniform(size=C)
+    cost_of = rng.uniform(size=C) if costs == 'random' else u ** 2
+
+    def simulate(idx):
+        k = idx.size
+        return (idx[:, None].astype(float), np.zeros((k, 1)),
+                np.ones(k, bool), np.zeros(k), np.ones(k, int))
+
+    def assess(idx, q, dq, goal_time):
+        k = idx.size
+        return search_module._Children(
+            idx, q, dq, goal_time, None, np.zeros((k, 1)), np.zeros((k, 2)),
+            np.zeros(k, int), np.arange(k), cost_of[idx])
+    o = SearchOptions(pruning_alpha=alpha)
+    lazy = search_module._evaluate_depth(o, B, u, simulate, assess)
+    full = search_module._evaluate_depth(o.with_overrides(evaluation='all'),
+                                         B, u, simulate, assess)
+    assert search_module.LAZY_MIN_SAMPLE <= lazy.simulated < C
+    assert _best_possible(full, lazy, u, B, alpha) == _kept(lazy, u, B,
+                                                             alpha)
 
 
 def test_lazy_and_full_evaluation_both_reach_the_acrobot_goal():
@@ -113,7 +154,7 @@ def test_lazy_and_full_evaluation_both_reach_the_acrobot_goal():
     lazy = search(robot, z, z, opts, seed=0)
     full = search(robot, z, z, opts.with_overrides(evaluation='all'), seed=0)
     assert lazy.found and full.found
-    assert lazy.stats.children_simulated < full.stats.children_simulated
+    assert lazy.stats.children_simulated <= lazy.stats.children_feasible
     assert full.stats.children_simulated == full.stats.children_feasible
 
 

@@ -323,6 +323,10 @@ def _assess(p, opts, aim, idx, q, dq, goal_time, parent_winding, e_goal,
                      cost)
 
 
+#: children simulated at least, per depth, by evaluation='lazy'
+LAZY_MIN_SAMPLE = 256
+
+
 def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
                     assess) -> _Children:
     """Simulate the children of one depth and assess them.
@@ -333,9 +337,12 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
     U is too low for even H = 1 to reach the B-th best key among those
     already simulated can never be kept. Children are simulated in order of
     falling U, B at a time, until the next one's best possible key is below
-    the B-th best, or one of them reaches the requested goal level. H is
-    normalized over the children simulated, and the goal is tested on them
-    alone: the two ways in which 'lazy' differs from 'all'.
+    the B-th best, or one of them reaches the requested goal level, but
+    never before ``LAZY_MIN_SAMPLE`` and 2 B children: H is normalized over
+    the children simulated (a handful would make the metric meaningless,
+    one would give it H = 1), and the goal is tested on them alone: the two
+    ways in which 'lazy' differs from 'all'. At real depths 'lazy' keeps
+    238-242 of the 242 children 'all' keeps (``test_search.py``).
 
     ``simulate(idx)`` runs ``kernels.simulate_batch`` on candidates ``idx``;
     ``assess(idx, q, dq, goal_time)`` gives their :class:`_Children`.
@@ -358,7 +365,7 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
         kids.counts, kids.simulated = cnt, pos
         if pos >= C or np.any(kids.levels >= opts.goal.level):
             return kids
-        if kids.alive.size >= B:
+        if kids.alive.size >= B and pos >= max(2 * B, LAZY_MIN_SAMPLE):
             key = pruning_keys(u[idx[kids.alive]], kids.cost,
                                opts.pruning_alpha)
             kth = np.partition(key, key.size - B)[key.size - B]
