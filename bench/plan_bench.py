@@ -51,6 +51,8 @@ CONFIGS = [
      COM.with_overrides(actions_per_dim=5, branching=4.0), {}),
     ('PAAAA fast (N=7, K=4, COM)', 'PAAAA',
      COM.with_overrides(actions_per_dim=7, branching=4.0), {}),
+    ('PAAAA fast (N=7, K=3, COM)', 'PAAAA',
+     COM.with_overrides(actions_per_dim=7, branching=3.0), {}),
     ('PAAAA fast (N=7, K=2, COM)', 'PAAAA',
      COM.with_overrides(actions_per_dim=7, branching=2.0), {}),
     ('PAAAA N=5 K=8 hdrm 0.2 tol 1e-4', 'PAAAA',
