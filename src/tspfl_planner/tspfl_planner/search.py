@@ -15,7 +15,9 @@ Two families of options (see :class:`SearchOptions`):
   grid is centred per node on its action of least torque), ``law='min_torque'``
   (Theorem 2 with the null-space term minimising |tau|), a damped
   pseudo-inverse near rank loss, and a torque margin that leaves the
-  controller authority for feedback.
+  controller authority for feedback;
+- what makes it fast: ``evaluation='lazy'``, only the children that
+  Algorithm 2 could keep are simulated (``_evaluate_depth``).
 """
 
 from __future__ import annotations
@@ -371,6 +373,8 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
             kth = np.partition(key, key.size - B)[key.size - B]
             if (1.0 - opts.pruning_alpha / 2.0) * u[order[pos]] < kth:
                 return kids
+        if kids.alive.size < B:
+            chunk *= 2   # most children fail: fewer, larger batches
 
 
 def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
