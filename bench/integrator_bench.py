@@ -4,9 +4,10 @@
     source setup_env.sh
     python bench/integrator_bench.py [--robot PAAAA] [--depth 40]
 
-States, torques and held segments are taken from a search (every 50th child
-of each depth of a PAAAA search with the default options, so they include
-the whirling states of a swing-up). Each integrator integrates all of them
+States, torques and held segments are taken from a search: every 50th child
+of each depth of a PAAAA search with the default options, but every child
+simulated (evaluation='all'), so they include the whirling states of a
+swing-up. Each integrator integrates all of them
 over one dT (0.15 s); the error is the largest |q| or |q'| difference at the
 segment's end from the same kernel's RK4 at 0.2 ms, and "> tol" counts the
 segments that would miss the planner's segment check (5e-3 rad, rad/s).
@@ -51,8 +52,9 @@ def harvest(robot, depth, seed):
     search_module.kernels.simulate_batch = recording
     try:
         z = np.zeros(robot.n)
+        # every child simulated: each batch is then one whole depth
         search_module.search(robot, z, z, SearchOptions(
-            depth_limit=depth, max_time=600.0), seed=seed)
+            depth_limit=depth, max_time=600.0, evaluation='all'), seed=seed)
     finally:
         search_module.kernels.simulate_batch = original
     return tuple(np.vstack([g[i] for g in got]) for i in range(3))

@@ -7,10 +7,12 @@
 Prints, per configuration: how many seeds the search brought to goal level
 1, 2, 3 ("found"), how many plans passed both checks (segments and closed
 loop: "verified"), median and worst wall time of the search, median wall
-time of the whole request (search, plan and both checks), children
-simulated (with the default lazy evaluation, only those Algorithm 2 could
-keep: see tspfl_planner.search._evaluate_depth), simulations per second and
-the ratio to the paper's ~1.9 million.
+time of the whole request (search, then, for a plan that reached the
+goal, the segment check, the feedback design and the closed-loop check),
+children simulated (with the default lazy evaluation only those Algorithm 2
+could keep, in whole batches and at least max(2 B, 256) per depth: see
+tspfl_planner.search._evaluate_depth), simulations per second and the ratio
+to the paper's ~1.9 million.
 Targets (issue 4), PAAAA at level 1: under 10 s median at the paper's N, K,
 D; under 1 s with tuned settings. Timings on a shared 2-core machine vary
 (+-40 %); compare rows of the same run.
@@ -128,7 +130,8 @@ def table(results):
     lines.append('L1..L3: seeds whose search reached goal level 1..3; verif: '
                  'plans that passed the segment and closed-loop checks; '
                  'median/worst s: the search; total s: median of the whole '
-                 'request with both checks; '
+                 'request (the checks run only for plans that reached the '
+                 'goal); '
                  'cand/depth: node-action pairs per depth (B N^p, whatever '
                  'the number of links); wind: median largest |q_i| (i >= 2, '
                  'rad) along the plan.')

@@ -132,11 +132,11 @@ def test_lazy_stop_rule_is_exact_and_keeps_sampling(B, alpha, costs):
         return (idx[:, None].astype(float), np.zeros((k, 1)),
                 np.ones(k, bool), np.zeros(k), np.ones(k, int))
 
-    def assess(idx, q, dq, goal_time):
+    def assess(idx, q, dq, goal_time, counts):
         k = idx.size
         return search_module._Children(
-            idx, q, dq, goal_time, None, np.zeros((k, 1)), np.zeros((k, 2)),
-            np.zeros(k, int), np.arange(k), cost_of[idx])
+            idx, q, dq, goal_time, counts, np.zeros((k, 1)),
+            np.zeros((k, 2)), np.zeros(k, int), np.arange(k), cost_of[idx])
     o = SearchOptions(pruning_alpha=alpha)
     lazy = search_module._evaluate_depth(o, B, u, simulate, assess)
     full = search_module._evaluate_depth(o.with_overrides(evaluation='all'),

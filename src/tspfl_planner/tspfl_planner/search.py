@@ -4,10 +4,12 @@ Shkolnik & Tedrake, Section V; restated in ../shared/EQUATIONS.md. Each node
 is a full state (q, q'); each action a task acceleration v from a grid of N
 values per task coordinate; the task-space PFL law (Theorem 1 or 2) turns v
 into a torque, which is checked against the limits and held for dT while the
-full underactuated dynamics is integrated. A depth is evaluated as a batch
-(``kernels``); when a depth holds more than B children, Algorithm 2 keeps B of
-them by a random ranking biased by a metric (energy to the goal plus a
-base-weighted distance from the straight pose, on unwound angles).
+full underactuated dynamics is integrated. A depth is evaluated in batches
+(``kernels``): all its children at once, or lazily only those Algorithm 2
+could keep (``_evaluate_depth``); when a depth holds more than B children,
+Algorithm 2 keeps B of them by a random ranking biased by a metric (energy
+to the goal plus a base-weighted distance from the straight pose, on
+unwound angles).
 
 Two families of options (see :class:`SearchOptions`):
 - paper-literal: ``action_grid='fixed'``, ``law='min_norm'``, no margin;
@@ -306,8 +308,8 @@ class _Children:
     simulated: int = 0
 
 
-def _assess(p, opts, aim, idx, q, dq, goal_time, parent_winding, e_goal,
-            r_straight) -> _Children:
+def _assess(p, opts, aim, idx, q, dq, goal_time, counts, parent_winding,
+            e_goal, r_straight) -> _Children:
     """Goal levels and metric of simulated children ``idx`` (all within the
     constraints). A child that met the goal stopped there; one whose level
     falls short of the request ends there too (it is not alive)."""
@@ -321,8 +323,18 @@ def _assess(p, opts, aim, idx, q, dq, goal_time, parent_winding, e_goal,
     alive = np.nonzero(~hit)[0]
     cost = metric(p, opts, q[alive], dq[alive], y[alive], dy[alive], e_goal,
                   r_straight)
-    return _Children(idx, q, dq, goal_time, None, wind, y, levels, alive,
+    return _Children(idx, q, dq, goal_time, counts, wind, y, levels, alive,
                      cost)
+
+
+def _join(parts, simulated: int) -> _Children:
+    """The children of several batches as one (``alive`` renumbered)."""
+    starts = np.cumsum([0] + [k.idx.size for k in parts[:-1]])
+    joined = {f.name: np.concatenate([getattr(k, f.name) for k in parts])
+              for f in fields(_Children) if f.name not in ('alive',
+                                                           'simulated')}
+    alive = np.concatenate([k.alive + s for k, s in zip(parts, starts)])
+    return _Children(**joined, alive=alive, simulated=simulated)
 
 
 #: children simulated at least, per depth, by evaluation='lazy'
@@ -338,7 +350,8 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
     a key is (alpha H / 2 + 1 - alpha) U with H in [0, 1], so a child whose
     U is too low for even H = 1 to reach the B-th best key among those
     already simulated can never be kept. Children are simulated in order of
-    falling U, B at a time, until the next one's best possible key is below
+    falling U, in batches of B (doubled while fewer than B of them are
+    alive), until the next one's best possible key is below
     the B-th best, or one of them reaches the requested goal level, but
     never before ``LAZY_MIN_SAMPLE`` and 2 B children: H is normalized over
     the children simulated (a handful would make the metric meaningless,
@@ -347,7 +360,8 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
     238-242 of the 242 children 'all' keeps (``test_search.py``).
 
     ``simulate(idx)`` runs ``kernels.simulate_batch`` on candidates ``idx``;
-    ``assess(idx, q, dq, goal_time)`` gives their :class:`_Children`.
+    ``assess(idx, q, dq, goal_time, counts)`` gives the :class:`_Children`
+    of those within the constraints. Each batch is assessed once.
     """
     C = u.size
     order = (np.argsort(-u, kind='stable') if opts.evaluation == 'lazy'
@@ -360,20 +374,21 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
         batch = order[pos:pos + chunk]
         pos += batch.size
         q_b, dq_b, ok_b, gt_b, cnt_b = simulate(batch)
-        parts.append((batch[ok_b], q_b[ok_b], dq_b[ok_b], gt_b[ok_b],
-                      cnt_b[ok_b]))
-        idx, q, dq, gt, cnt = (np.concatenate(x) for x in zip(*parts))
-        kids = assess(idx, q, dq, gt)
-        kids.counts, kids.simulated = cnt, pos
+        kids = assess(batch[ok_b], q_b[ok_b], dq_b[ok_b], gt_b[ok_b],
+                      cnt_b[ok_b])
+        parts.append(kids)
         if pos >= C or np.any(kids.levels >= opts.goal.level):
-            return kids
-        if kids.alive.size >= B and pos >= max(2 * B, LAZY_MIN_SAMPLE):
-            key = pruning_keys(u[idx[kids.alive]], kids.cost,
+            return _join(parts, pos)
+        # the metric is per child; only H's normalization spans them all
+        u_alive = np.concatenate([u[k.idx[k.alive]] for k in parts])
+        if u_alive.size >= B and pos >= max(2 * B, LAZY_MIN_SAMPLE):
+            key = pruning_keys(u_alive,
+                               np.concatenate([k.cost for k in parts]),
                                opts.pruning_alpha)
             kth = np.partition(key, key.size - B)[key.size - B]
             if (1.0 - opts.pruning_alpha / 2.0) * u[order[pos]] < kth:
-                return kids
-        if kids.alive.size < B:
+                return _join(parts, pos)
+        if u_alive.size < B:
             chunk *= 2   # most children fail: fewer, larger batches
 
 
@@ -468,9 +483,10 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
                 angle_step=opts.substep_angle, lower=lower, upper=upper,
                 max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
                 goal_dt=GOAL_CHECK_PERIOD),
-            lambda idx, q_new, dq_new, goal_time, wind=winding[parent]:
-            _assess(p, opts, aim, idx, q_new, dq_new, goal_time, wind[idx],
-                    e_goal, r_straight))
+            lambda idx, q_new, dq_new, goal_time, counts,
+            wind=winding[parent]:
+            _assess(p, opts, aim, idx, q_new, dq_new, goal_time, counts,
+                    wind[idx], e_goal, r_straight))
         stats.children_simulated += kids.simulated
         if kids.idx.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
