@@ -77,7 +77,7 @@ class SearchOptions:
     max_joint_speed: float = 0.0        # rad/s, hard bound at substeps; 0 = none
     max_time: float = 60.0              # s of wall time, then give up
     goal_headroom: float = 0.5          # aim inside the goal: see search()
-    evaluation: str = 'lazy'            # 'all' (the paper's) | 'lazy': see _evaluate_depth
+    evaluation: str = 'lazy'            # 'lazy' | 'all' (paper's): _evaluate_depth
     goal: GoalSpec = field(default_factory=GoalSpec)
 
     @classmethod
@@ -351,9 +351,9 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
     U is too low for even H = 1 to reach the B-th best key among those
     already simulated can never be kept. Children are simulated in order of
     falling U, in batches of B (doubled while fewer than B of them are
-    alive), until the next one's best possible key is below
-    the B-th best, or one of them reaches the requested goal level, but
-    never before ``LAZY_MIN_SAMPLE`` and 2 B children: H is normalized over
+    alive), until the next one's best possible key is below the B-th best,
+    or one of them reaches the requested goal level, but never before
+    ``LAZY_MIN_SAMPLE`` and 2 B children are simulated: H is normalized over
     the children simulated (a handful would make the metric meaningless,
     one would give it H = 1), and the goal is tested on them alone: the two
     ways in which 'lazy' differs from 'all'. At real depths 'lazy' keeps
