@@ -21,10 +21,11 @@ run it:
 
 (G_k: the actuated torque per unit of v at the plan's state, so R_k charges
 torque, N m, not task acceleration; eps = ``regularization``), by the
-backward Riccati recursion from S_N = Q. A_k and B_k are central differences of that period map, computed
-for all periods at once with the closed-form batch kernels (kernels.py,
-tested against Pinocchio); the plan's check (b) then simulates the result
-with Pinocchio, so a wrong gain shows up there as a failed check.
+backward Riccati recursion from S_N = Q. A_k and B_k are central
+differences of that period map, computed for all periods at once with the
+closed-form batch kernels (kernels.py, tested against Pinocchio); the
+plan's check (b) then simulates the result with Pinocchio, so a wrong gain
+shows up there as a failed check.
 """
 
 from __future__ import annotations
