@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from tspfl_sim.chain import chain_params, rk4_steps
 from tspfl_sim.dynamics import NonFiniteStateError, simulate
 from tspfl_sim.model import Robot
 from tspfl_sim.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
@@ -78,7 +79,9 @@ def test_period_steps():
 
 
 def test_advance_is_the_shared_rk4_with_zero_order_hold(robot):
-    """Stepping by periods reproduces dynamics.simulate (same rk4_step) exactly."""
+    """Stepping by periods is chain.rk4_steps one physics step at a time (as
+    the planner's closed-loop check runs it) exactly, and Pinocchio's RK4
+    (dynamics.simulate, the same torques held) to round-off."""
     q0 = np.array([0.3, -0.2, 0.1, 0.4, -0.1])
     sim = Simulator(robot, 0.001, q0, np.zeros(5))
     taus = [robot.full_torque([0.5, -0.3, 0.2]), robot.full_torque([-0.4, 0.1, 0.9])]
@@ -86,11 +89,16 @@ def test_advance_is_the_shared_rk4_with_zero_order_hold(robot):
     def torque(t, q, dq):
         return taus[int(round(t / 0.001)) // 2 % 2][robot.actuated]
     tape = simulate(robot, q0, np.zeros(5), duration=0.02, dt=0.001, torque=torque)
+    chain = chain_params(robot)
+    q, dq = q0, np.zeros(5)
     for k in range(10):
         sim.advance(taus[k % 2], 2)
+        for _ in range(2):
+            q, dq = rk4_steps(chain, q, dq, taus[k % 2], 0.001)
         assert sim.time_ns == (k + 1) * 2_000_000
-        assert np.array_equal(sim.q, tape.q[2 * (k + 1)])
-        assert np.array_equal(sim.dq, tape.dq[2 * (k + 1)])
+        assert np.array_equal(sim.q, q) and np.array_equal(sim.dq, dq)
+        assert np.allclose(sim.q, tape.q[2 * (k + 1)], rtol=0, atol=1e-13)
+        assert np.allclose(sim.dq, tape.dq[2 * (k + 1)], rtol=0, atol=1e-12)
         assert np.array_equal(sim.tau, taus[k % 2])
     assert sim.steps == 20
 

@@ -18,10 +18,11 @@ parameters, services, timers and the planner client; with
 commands as bytes (tspfl_sim.joint_state_cdr: no Python message objects
 per cycle; any other message is deserialized and checked as before). The
 law is
-``tspfl_controller.tracking.tracking_control``: task-space PFL with PD on y,
-null-space PD toward the plan's actuated joints (Theorem 2), the plan's
-torque as feed-forward, clipped to the limits; the same function the
-planner's closed-loop check runs.
+``tspfl_controller.tracking.tracking_control``: task-space PFL with PD on y
+(or the plan's own feedback gains), null-space PD toward the plan's
+actuated joints (Theorem 2), the plan's torque as feed-forward, clipped to
+the limits; run as ``tracking.TrackingLaw`` (compiled for the plans' task
+spaces), the same object the planner's closed-loop check runs.
 
 Modes (ControllerState.MODE_*):
 - IDLE: no plan (or ~/stop): no commands are sent, so in lockstep sim time
@@ -68,7 +69,7 @@ from tspfl_controller.plan_msgs import PlanError, plan_key, reference_from_msg
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
 from tspfl_controller.task_space import PointPolar, make_task_space
-from tspfl_controller.tracking import TrackingGains, tracking_control
+from tspfl_controller.tracking import TrackingGains, TrackingLaw
 from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
@@ -167,10 +168,12 @@ def ns_of(stamp) -> int:
 
 
 class ActivePlan:
-    def __init__(self, tracked, start_ns: Optional[int]):
+    def __init__(self, tracked, start_ns: Optional[int], robot,
+                 gains: TrackingGains):
         self.tracked = tracked
         self.traj = tracked.trajectory
         self.task = make_task_space(tracked.task)
+        self.law = TrackingLaw(robot, self.task, gains)   # compiled if it can
         self.start_ns = start_ns        # None: at the next joint state
         self.radius_task = (PointPolar(self.task.point, ('radius',))
                             if isinstance(self.task, PointPolar)
@@ -391,7 +394,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'refused a plan ({source}): {exc}')
             return False
         start = self.latest[0] if self.latest is not None else None
-        self.plan = ActivePlan(tracked, start)
+        self.plan = ActivePlan(tracked, start, self.robot, self.gains)
         self.law_ns = None
         self.monitor.restart_window()
         self.rank.reset()
@@ -465,8 +468,7 @@ class ControllerNode(Node):
             ref = plan.traj.at(t_plan)
             self.ref = ref
             try:
-                out = tracking_control(self.robot, plan.task, q, dq, ref,
-                                       self.gains, clip=True)
+                out = plan.law(q, dq, ref)
             except ValueError as exc:
                 reason = ('the law is undefined here', str(exc))
             else:

@@ -38,8 +38,12 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from tspfl_controller.pfl import pfl_map
-from tspfl_controller.task_space import TaskSpace, frozen_instance
+from tspfl_controller.pfl import _CLOSED_FORM_MIN_RATIO2, pfl_map
+from tspfl_controller.task_space import PointPolar, TaskSpace, frozen_instance
+from tspfl_controller.tracking_kernel import (ANGLE, RADIUS, STATUS_OK,
+                                              track)
+from tspfl_sim.chain import chain_params
+from tspfl_sim.dynamics import check_state
 from tspfl_sim.model import Robot
 
 Gain = Union[float, Sequence[float]]
@@ -255,3 +259,71 @@ def _gain_arrays(gains: TrackingGains):
         if len(_GAINS) < 64:
             _GAINS[gains] = out
     return out
+
+
+class TrackingLaw:
+    """``tracking_control`` for one robot, task space and gains, compiled
+    where it can be (``tracking_kernel``: the task spaces of plans, a
+    chain point's polar coordinates) and the reference law elsewhere: other
+    task spaces, and states where the compiled law defers to it (an
+    ill-conditioned or rank-deficient Jbar). The controller node and the
+    planner's closed-loop check both call this, so the check predicts the
+    loop exactly.
+
+    ``law(q, dq, ref)`` returns a :class:`TrackingOutput`; it raises
+    ValueError where ``tracking_control`` does (a non-finite or wrongly
+    sized state, a point at the pivot). ``deferred`` counts the calls the
+    compiled law left to the reference law.
+    """
+
+    def __init__(self, robot: Robot, task: TaskSpace,
+                 gains: TrackingGains = TrackingGains(), *, clip: bool = True):
+        self.robot, self.task, self.gains, self.clip = robot, task, gains, clip
+        self.deferred = 0
+        self.compiled = isinstance(task, PointPolar)
+        if not self.compiled:
+            return
+        chain = chain_params(robot)
+        self._chain = (chain.inertia, chain.beta, chain.ggamma,
+                       robot.passive.astype(np.int64),
+                       robot.actuated.astype(np.int64),
+                       chain.com_weights if task.point == 'com'
+                       else chain.lengths,
+                       np.array([ANGLE if k == 'angle' else RADIUS
+                                 for k in task.coords], dtype=np.int64),
+                       (1e-12 * robot.reach) ** 2)
+        p = task.dim
+        kp, kd = (np.broadcast_to(np.asarray(x, dtype=float), (p,)).copy()
+                  for x in (gains.kp, gains.kd))
+        self._limits = robot.torque_limits[robot.actuated].astype(float)
+        self._gains = (kp, kd, float(gains.kp_joint), float(gains.kd_joint),
+                       bool(gains.feedforward))
+        self._no_K = np.zeros((p, 2 * robot.n))
+
+    def __call__(self, q, dq, ref: Reference) -> TrackingOutput:
+        if not self.compiled:
+            return tracking_control(self.robot, self.task, q, dq, ref,
+                                    self.gains, clip=self.clip)
+        q, dq = check_state(self.robot, q, dq)
+        n, p = self.robot.n, self.task.dim
+        gains = self.gains
+        use_K = ref.K is not None and gains.plan_feedback
+        tau, tau_unclipped = np.empty(n), np.empty(n)
+        v, y, dy, err = np.empty(p), np.empty(p), np.empty(p), np.empty(p)
+        saturated = np.empty(n, dtype=np.bool_)
+        status, sigma_min = track(
+            q, dq, *self._chain, ref.y, ref.dy, ref.ddy, ref.q, ref.dq,
+            ref.ddq, ref.tau, ref.K if use_K else self._no_K, use_K,
+            *self._gains, gains.damping, gains.rank_threshold,
+            _CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
+            tau_unclipped, v, y, dy, err, saturated)
+        if status != STATUS_OK:
+            # the reference law: the same answer where the closed form
+            # does not hold, and its error message at the pivot
+            self.deferred += 1
+            return tracking_control(self.robot, self.task, q, dq, ref,
+                                    gains, clip=self.clip)
+        return frozen_instance(
+            TrackingOutput, tau=tau, tau_unclipped=tau_unclipped, v=v, y=y,
+            dy=dy, error=err, saturated=saturated, sigma_min=sigma_min,
+            rank_ok=True, plan_feedback=use_K)

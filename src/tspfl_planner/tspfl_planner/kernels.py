@@ -4,19 +4,8 @@ The reference dynamics is Pinocchio (``tspfl_sim.dynamics``); these kernels
 compute the same quantities for a planar chain in closed form, for many
 states at a time, and are tested against it (``test/test_kernels.py``).
 
-Closed form, in absolute link angles theta = S q (S lower-triangular ones):
-
-    a[k, i]  lever of link k's COM about joint i: l_i (i < k), c_k (i = k), 0
-    beta_ij = sum_k m_k a[k,i] a[k,j]        gamma_i = sum_k m_k a[k,i]
-    M_theta[i,j] = I_i delta_ij + beta_ij cos(theta_i - theta_j)
-    h_theta[i]   = sum_j beta_ij sin(theta_i - theta_j) theta_j'^2
-    phi_theta[i] = g gamma_i sin(theta_i)
-    M_theta theta'' + h_theta + phi_theta = S^-T tau,
-    (S^-T tau)_i = tau_i - tau_(i+1)
-
-and in relative angles M = S^T M_theta S, h + phi = S^T (h_theta + phi_theta).
-A chain point p = sum_i w_i (sin theta_i, cos theta_i) (horizontal, downward)
-is the COM for w = gamma / m_total and the tip for w = l.
+The closed form and its constants are ``tspfl_sim.chain``'s (shared with
+the simulator's physics).
 
 Two layers: node-level maps (the PFL law at each node, vectorized numpy over
 the nodes of a depth: a few hundred small matrices) and child simulation
@@ -31,48 +20,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from tspfl_sim.model import Robot
-
-
-@dataclass(frozen=True)
-class ChainParams:
-    """Closed-form constants of a planar chain (see module docstring)."""
-    n: int
-    inertia: np.ndarray       # (n,) kg m^2 about each link COM
-    beta: np.ndarray          # (n, n) kg m^2
-    gamma: np.ndarray         # (n,) kg m
-    lengths: np.ndarray       # (n,) m
-    gravity: float            # m/s^2
-    total_mass: float         # kg
-    passive: np.ndarray       # (m,) joint indices
-    actuated: np.ndarray      # (l,) joint indices
-    torque_limits: np.ndarray  # (l,) N m
-    position_limits: np.ndarray  # (n,) rad, inf where unlimited
-
-    @property
-    def com_weights(self) -> np.ndarray:
-        return self.gamma / self.total_mass
-
-
-def chain_params(robot: Robot) -> ChainParams:
-    s = robot.spec
-    n = s.n
-    a = np.zeros((n, n))
-    for k in range(n):
-        a[k, :k] = s.lengths[:k]
-        a[k, k] = s.com_distances[k]
-    m = np.array(s.masses)
-    beta = np.einsum('k,ki,kj->ij', m, a, a)
-    gamma = m @ a
-    plim = (np.full(n, np.inf) if s.position_limits is None
-            else np.array(s.position_limits))
-    return ChainParams(n=n, inertia=np.array(s.inertias), beta=beta,
-                       gamma=gamma, lengths=np.array(s.lengths),
-                       gravity=s.gravity, total_mass=float(m.sum()),
-                       passive=robot.passive.copy(),
-                       actuated=robot.actuated.copy(),
-                       torque_limits=np.array(s.torque_limits),
-                       position_limits=plim)
+from tspfl_sim.chain import ChainParams, accel as _accel, chain_params, \
+    rk4_step_into
 
 
 # --- node-level: vectorized numpy over B states -----------------------------
@@ -87,7 +36,7 @@ def dynamics_batch(p: ChainParams, q, dq):
     diff = th[:, :, None] - th[:, None, :]
     Mth = p.beta * np.cos(diff) + np.diag(p.inertia)
     bias_th = (np.einsum('ij,bij,bj->bi', p.beta, np.sin(diff), om * om)
-               + p.gravity * p.gamma * np.sin(th))
+               + p.ggamma * np.sin(th))
     # S^T X S: reverse cumulative sums over both axes
     M = np.flip(np.cumsum(np.flip(Mth, 1), 1), 1)
     M = np.flip(np.cumsum(np.flip(M, 2), 2), 2)
@@ -105,7 +54,7 @@ def energy_batch(p: ChainParams, q, dq):
 
 
 def upright_energy(p: ChainParams) -> float:
-    return float(p.gravity * p.gamma.sum())
+    return float(p.ggamma.sum())
 
 
 def point_polar_batch(p: ChainParams, q, dq, point: str, coords):
@@ -210,63 +159,6 @@ def eliminate_passive_batch(M, bias, J, drift, P, A_):
 # --- child simulation: numba, parallel over children -------------------------
 
 @numba.njit(cache=True, nogil=True)
-def _accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
-    """q'' of one state into ``out`` (closed form above, Cholesky solve)."""
-    # sin and cos of the absolute angles only; the differences' follow by
-    # the angle-difference identities (2n trig calls instead of 2n^2). ``out``
-    # holds the squared absolute rates until the solution is written.
-    n = q.shape[0]
-    a = 0.0
-    rate = 0.0
-    for i in range(n):
-        a += q[i]
-        rate += dq[i]
-        sn[i] = np.sin(a)
-        cs[i] = np.cos(a)
-        out[i] = rate * rate
-    for i in range(n):
-        r = tau[i] - ggamma[i] * sn[i]
-        if i + 1 < n:
-            r -= tau[i + 1]
-        si = sn[i]
-        ci = cs[i]
-        for j in range(n):
-            if j != i:
-                r -= beta[i, j] * (si * cs[j] - ci * sn[j]) * out[j]
-        rhs[i] = r
-        for j in range(i):   # M_theta is symmetric: its lower triangle
-            L[i, j] = beta[i, j] * (ci * cs[j] + si * sn[j])
-        L[i, i] = beta[i, i] + inertia[i]
-    # Cholesky factorization in place (lower triangle) and solve
-    for j in range(n):
-        s = L[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        s = np.sqrt(s)
-        L[j, j] = s
-        inv = 1.0 / s
-        for i in range(j + 1, n):
-            t = L[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t * inv
-    for i in range(n):
-        t = rhs[i]
-        for k in range(i):
-            t -= L[i, k] * rhs[k]
-        rhs[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = rhs[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * rhs[k]
-        rhs[i] = t / L[i, i]
-    prev = 0.0
-    for i in range(n):
-        out[i] = rhs[i] - prev
-        prev = rhs[i]
-
-
-@numba.njit(cache=True, nogil=True)
 def _at_goal(q, dq, w, goal):
     """Whether a state meets ``goal`` = (theta_tolerance, r_min,
     straight_tolerance, speed_tolerance, enabled): |theta_com - pi| and r_com
@@ -308,29 +200,10 @@ def _rk4_child(q, dq, tau, dt, substeps, inertia, beta, ggamma, lower, upper,
     qt = np.empty(n)
     vt = np.empty(n)
     for step in range(substeps):
-        _accel(q, dq, tau, inertia, beta, ggamma, k1, th, om, Mth, rhs)
-        for i in range(n):
-            qt[i] = q[i] + 0.5 * dt * dq[i]
-            vt[i] = dq[i] + 0.5 * dt * k1[i]
-        _accel(qt, vt, tau, inertia, beta, ggamma, k2, th, om, Mth, rhs)
-        # stage velocities: v1 = dq, v2 = dq + dt/2 k1, v3 = dq + dt/2 k2,
-        # v4 = dq + dt k3
-        for i in range(n):
-            qt[i] = q[i] + 0.5 * dt * (dq[i] + 0.5 * dt * k1[i])
-            vt[i] = dq[i] + 0.5 * dt * k2[i]
-        _accel(qt, vt, tau, inertia, beta, ggamma, k3, th, om, Mth, rhs)
-        for i in range(n):
-            qt[i] = q[i] + dt * (dq[i] + 0.5 * dt * k2[i])
-            vt[i] = dq[i] + dt * k3[i]
-        _accel(qt, vt, tau, inertia, beta, ggamma, k4, th, om, Mth, rhs)
+        rk4_step_into(q, dq, tau, dt, inertia, beta, ggamma, k1, k2, k3, k4,
+                      qt, vt, th, om, Mth, rhs)
         ok = True
         for i in range(n):
-            v1 = dq[i]
-            v2 = dq[i] + 0.5 * dt * k1[i]
-            v3 = dq[i] + 0.5 * dt * k2[i]
-            v4 = dq[i] + dt * k3[i]
-            q[i] += dt / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
-            dq[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
             if not (lower[i] <= q[i] <= upper[i]) or not (
                     abs(dq[i]) <= max_speed):
                 ok = False  # also catches NaN
@@ -626,7 +499,7 @@ def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
         goal_time = np.zeros(q.shape[0])
         _dopri_children(q, dq, tau, float(duration), float(substep),
                         float(tolerance), p.inertia, p.beta,
-                        p.gravity * p.gamma, lower, upper, float(max_speed),
+                        p.ggamma, lower, upper, float(max_speed),
                         p.com_weights, goal, float(goal_dt), status, counts,
                         goal_time)
         return q, dq, status >= 0, goal_time, counts
@@ -635,7 +508,7 @@ def simulate_batch(p: ChainParams, q, dq, tau, *, duration: float,
                          f"{integrator!r}")
     base = max(1, int(np.ceil(duration / substep - 1e-9)))
     _simulate_children(q, dq, tau, float(duration), base, float(angle_step),
-                       p.inertia, p.beta, p.gravity * p.gamma, lower, upper,
+                       p.inertia, p.beta, p.ggamma, lower, upper,
                        float(max_speed), p.com_weights, goal, status, counts)
     goal_time = np.maximum(status, 0) * (duration / counts)
     return q, dq, status >= 0, goal_time, counts
@@ -653,7 +526,7 @@ def simulate_dense(p: ChainParams, q0, dq0, tau, *, duration: float,
     rec_dq = np.empty((substeps * refine, p.n))
     inf = np.full(p.n, np.inf)
     _rk4_child(q, dq, np.ascontiguousarray(tau, dtype=float), dt,
-               substeps * refine, p.inertia, p.beta, p.gravity * p.gamma,
+               substeps * refine, p.inertia, p.beta, p.ggamma,
                -inf, inf, np.inf, p.com_weights, NO_GOAL, True, rec_q, rec_dq)
     return (np.vstack([q0, rec_q[refine - 1::refine]]),
             np.vstack([dq0, rec_dq[refine - 1::refine]]))
@@ -667,7 +540,7 @@ def substep_count(p: ChainParams, q, dq, tau, *, duration: float,
     return int(_substep_count(np.asarray(q, float), np.asarray(dq, float),
                               np.ascontiguousarray(tau, dtype=float),
                               float(duration), base, float(angle_step),
-                              p.inertia, p.beta, p.gravity * p.gamma))
+                              p.inertia, p.beta, p.ggamma))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -688,5 +561,5 @@ def forward_dynamics_batch(p: ChainParams, q, dq, tau) -> np.ndarray:
     out = np.empty_like(q)
     _accel_batch(q, np.ascontiguousarray(dq, dtype=float),
                  np.ascontiguousarray(tau, dtype=float), p.inertia, p.beta,
-                 p.gravity * p.gamma, out)
+                 p.ggamma, out)
     return out

@@ -1,4 +1,4 @@
-"""Independent checks of a plan with Pinocchio at a fine step.
+"""Checks of a plan at a fine step: against Pinocchio, and in closed loop.
 
 The system is chaotic (CALIBRATION.md: plan and replay separate about x2 per
 0.15 s), so a whole-plan open-loop replay proves nothing. Two checks instead:
@@ -7,10 +7,12 @@ The system is chaotic (CALIBRATION.md: plan and replay separate about x2 per
     ``fine_step`` with the plan's held torque reproduces the next knot
     within ``tolerance``; every torque within its limit; passive torques
     exactly zero.
-(b) closed loop: the task-space PFL tracking law (``tspfl_controller.tracking``)
-    tracks the plan on a fine-step Pinocchio simulation with the torque
-    limits enforced, from the plan's start, and must reach the plan's goal
-    level.
+(b) closed loop: the task-space PFL tracking law (``tspfl_controller.tracking``,
+    the controller node's ``TrackingLaw``) tracks the plan on the simulator
+    node's own physics (``tspfl_sim.chain``: RK4 on the closed-form
+    dynamics, tested against Pinocchio) with the torque limits enforced,
+    from the plan's start, and must reach the plan's goal level. Both are
+    the nodes' own code, so in lockstep the nodes reproduce this run.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ from typing import Optional
 import numpy as np
 
 from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import TrackingGains, tracking_control
+from tspfl_controller.tracking import TrackingGains, TrackingLaw
 from tspfl_planner.goals import GoalSpec, goal_levels, wrap
+from tspfl_sim.chain import chain_params, rk4_steps
 from tspfl_sim.dynamics import rk4_step
 from tspfl_sim.model import Robot
 
@@ -94,6 +97,8 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
     plus ``hold`` s holding the last target."""
     goal = goal or plan.result.options.goal
     task = make_task_space(plan.task)
+    law = TrackingLaw(robot, task, gains)      # as the controller node runs it
+    chain = chain_params(robot)                # as the simulator integrates
     com_polar = make_task_space('com_polar')   # (theta_com, r_com) for goals
     traj = plan.trajectory
     q, dq = traj.q[0].copy(), traj.dq[0].copy()
@@ -110,7 +115,7 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
         t = k * physics_step
         if k % per == 0:
             ref = traj.at(t)
-            out = tracking_control(robot, task, q, dq, ref, gains, clip=True)
+            out = law(q, dq, ref)
             tau = out.tau
             ctrl_count += 1
             sat_count += bool(np.any(out.saturated))
@@ -129,7 +134,7 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
             log_t.append(t)
             log_q.append(q.copy())
             log_tau.append(tau.copy())
-        q, dq = rk4_step(robot, q, dq, tau, physics_step)
+        q, dq = rk4_steps(chain, q, dq, tau, physics_step)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             break
         winding = np.maximum(winding, np.abs(q))

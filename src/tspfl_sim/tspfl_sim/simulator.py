@@ -22,7 +22,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from tspfl_sim.dynamics import NonFiniteStateError, check_state, rk4_step
+from tspfl_sim.chain import chain_params, rk4_steps
+from tspfl_sim.dynamics import NonFiniteStateError, check_state
 from tspfl_sim.model import Robot
 
 #: Why a command was refused; index i is tspfl_msgs/SimulatorStatus REFUSED_* = i.
@@ -142,7 +143,8 @@ def period_steps(physics_step: float, period: float, *,
 
 class Simulator:
     """The robot's state, integrated with RK4 at ``physics_step`` (s) and
-    zero-order hold on the torque.
+    zero-order hold on the torque (the closed-form dynamics of
+    ``tspfl_sim.chain``, compiled; tested against Pinocchio's).
 
     ``time_ns`` is the sim time of the current state; ``tau`` the torque
     applied over the last :meth:`advance` (what /joint_states reports as
@@ -153,6 +155,7 @@ class Simulator:
         if not (math.isfinite(physics_step) and physics_step > 0):
             raise ValueError(f'physics_step: must be > 0 s, got {physics_step}')
         self.robot = robot
+        self.chain = chain_params(robot)
         self.physics_step = float(physics_step)
         self.step_ns = int(round(physics_step * 1e9))
         if self.step_ns < 1:
@@ -161,6 +164,9 @@ class Simulator:
         self.offset_ns = 0          # time skipped by resets (see reset)
         self.tau = np.zeros(robot.n)
         self.q, self.dq = self.initial_state(q0, dq0)
+        # compiles the physics (numba; cached on disk) now, not in the
+        # middle of the first control period
+        rk4_steps(self.chain, self.q, self.dq, self.tau, self.physics_step, 0)
 
     def initial_state(self, q0=None, dq0=None):
         """(q, dq) from optional values; empty or None = hanging at rest."""
@@ -191,9 +197,8 @@ class Simulator:
         tau = np.asarray(tau, dtype=float)
         if np.any(tau[self.robot.passive] != 0.0):
             raise ValueError('torque on a passive joint')  # never: checked
-        q, dq = self.q, self.dq
-        for _ in range(steps):
-            q, dq = rk4_step(self.robot, q, dq, tau, self.physics_step)
+        q, dq = rk4_steps(self.chain, self.q, self.dq, tau,
+                          self.physics_step, steps)
         if not (math.isfinite(q.sum()) and math.isfinite(dq.sum())):
             raise NonFiniteStateError(
                 f'the integration diverged after t = {self.time:.3f} s')
