@@ -37,6 +37,9 @@ import pinocchio as pin
 
 from tspfl_controller.pfl import pfl_map, task_space_pfl
 from tspfl_controller.task_space import make_task_space
+from tspfl_controller.tracking import (Reference, TrackingGains, TrackingLaw,
+                                       tracking_control)
+from tspfl_sim.chain import chain_params, rk4_steps
 from tspfl_sim.dynamics import rk4_step
 from tspfl_sim.model import Robot
 
@@ -163,6 +166,13 @@ def main(argv=None):
     tau = robot.full_torque([0.3, -0.2, 0.1, 0.05])
     for q, dq in states:     # the law must be valid at the benchmark states
         assert pfl_map(robot, q, dq, task).rank_ok
+    # the tracking law: the controller's defaults, a reference near each
+    # state (the plan's torque as feed-forward), compiled wherever it can be
+    chain, gains = chain_params(robot), TrackingGains()
+    tracking_law = TrackingLaw(robot, task, gains)
+    refs = {id(q): Reference(np.array([2.0, 0.5]), np.zeros(2), np.zeros(2),
+                             q + 0.05, dq, np.zeros(robot.n), tau)
+            for q, dq in states}
 
     cases = [('harness only (state lookup, empty call)',
               lambda q, dq: None, False)]
@@ -178,6 +188,13 @@ def main(argv=None):
          lambda q, dq: pin.aba(model, data, q, dq, tau), False),
         ('one rk4_step (4 x pin.aba), dt = 1 ms',
          lambda q, dq: rk4_step(robot, q, dq, tau, 1e-3), False),
+        ('one chain.rk4_steps step (compiled), dt = 1 ms',
+         lambda q, dq: rk4_steps(chain, q, dq, tau, 1e-3), False),
+        ('tracking_control (the reference law)',
+         lambda q, dq: tracking_control(robot, task, q, dq, refs[id(q)],
+                                        gains), False),
+        ('TrackingLaw (compiled: the nodes\' law)',
+         lambda q, dq: tracking_law(q, dq, refs[id(q)]), False),
         ('  part: pin.crba + pin.nonLinearEffects',
          lambda q, dq: (pin.crba(model, data, q),
                         pin.nonLinearEffects(model, data, q, dq)), False),

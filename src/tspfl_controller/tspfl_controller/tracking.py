@@ -140,9 +140,10 @@ class ReferenceTrajectory:
             # held per period; the same 1 ns rule as for the samples
             j = int((max(time, 0.0) + 1e-9) / self.feedback_period)
             K = self.feedback_gains[min(j, len(self.feedback_gains) - 1)]
-        return Reference(x[:p], x[p:2 * p], x[2 * p:3 * p],
-                         x[3 * p:3 * p + n], x[3 * p + n:3 * p + 2 * n],
-                         x[3 * p + 2 * n:], self.tau[i], K)
+        return frozen_instance(      # (every control cycle: no __init__)
+            Reference, y=x[:p], dy=x[p:2 * p], ddy=x[2 * p:3 * p],
+            q=x[3 * p:3 * p + n], dq=x[3 * p + n:3 * p + 2 * n],
+            ddq=x[3 * p + 2 * n:], tau=self.tau[i], K=K)
 
 
 def feedback_gain_count(duration: float, period: float) -> int:

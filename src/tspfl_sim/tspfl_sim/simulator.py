@@ -72,7 +72,8 @@ class CommandChecker:
         if names == self.actuated_names:
             # the usual command: every actuated joint once, in joint order
             values = np.asarray(efforts, dtype=float)
-            if values.shape == (len(names),) and math.isfinite(values.sum()):
+            if values.shape == (len(names),) and \
+                    math.isfinite(sum(values.tolist())):
                 requested = np.zeros(self.robot.n)
                 requested[self.robot.actuated] = values
                 return self._clip(requested)
@@ -80,9 +81,10 @@ class CommandChecker:
 
     def _clip(self, requested) -> Command:
         limits = self.limits
+        # (minimum of maximum: np.clip's own overhead is a few us here)
         return Command(requested=requested,
-                       tau=np.clip(requested, -limits, limits),  # 0 on passive
-                       clipped=np.abs(requested) > limits)
+                       tau=np.minimum(np.maximum(requested, -limits), limits),
+                       clipped=np.abs(requested) > limits)  # 0 on passive
 
     def _check_slowly(self, names, efforts) -> Command:
         robot = self.robot
@@ -195,11 +197,12 @@ class Simulator:
         diverges.
         """
         tau = np.asarray(tau, dtype=float)
-        if np.any(tau[self.robot.passive] != 0.0):
+        if tau[self.robot.passive].any():       # (NaN counts as non-zero)
             raise ValueError('torque on a passive joint')  # never: checked
         q, dq = rk4_steps(self.chain, self.q, self.dq, tau,
                           self.physics_step, steps)
-        if not (math.isfinite(q.sum()) and math.isfinite(dq.sum())):
+        # (a finite sum proves every entry finite: the cheap test)
+        if not math.isfinite(sum(q.tolist()) + sum(dq.tolist())):
             raise NonFiniteStateError(
                 f'the integration diverged after t = {self.time:.3f} s')
         self.q, self.dq = q, dq
