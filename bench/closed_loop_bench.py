@@ -3,22 +3,27 @@
 a bare rclpy ping-pong measured in the same run.
 
     source setup_env.sh
-    python bench/closed_loop_bench.py [--robot paaaa] [--duration 8]
+    python bench/closed_loop_bench.py [--robot paaaa] [--duration 9] [--rounds 3]
 
-1. ping-pong: two processes bounce a sensor_msgs/JointState of the robot's
-   size (5 joints for PAAAA, like /joint_states) as fast as they can; the
-   round trips per second are the rate DDS and rclpy allow a closed loop of
-   two Python processes doing no work.
-2. closed loop: sim_node (lockstep, the config's physics step and publish
+1. closed loop: sim_node (lockstep, the config's physics step and publish
    period) and controller_node (tracking a short plan from the planner's own
    search, then holding its last target; re-planning off, no planner
-   process) run for --duration s of wall time. Measured: control cycles per
-   wall second, sim-time seconds per wall second, the simulator's per-cycle
-   compute time (from /sim/status: command in -> state out, and its whole
-   cycle) and the controller's (ControllerState.compute_time: state in ->
-   command out).
-3. ping-pong again (the machine is shared: two figures show the noise).
-4. in-process replay (skip with --no-replay): the simulator's command
+   process) run, measured in --rounds windows of --duration / --rounds s
+   of wall time: control cycles per wall second, sim-time seconds per wall
+   second, the simulator's per-cycle compute time (from /sim/status:
+   command in -> state out, and its whole cycle) and the controller's
+   (ControllerState.compute_time: state in -> command out).
+2. ping-pong, before the first window, between windows and after the last
+   (the loop paused meanwhile by the controller's ~/stop, resumed by
+   ~/start): two processes, in a ROS domain of their own, bounce a
+   sensor_msgs/JointState of the robot's size (5 joints for PAAAA, like
+   /joint_states) as fast as they can; the round trips per second are the
+   rate DDS and rclpy allow a closed loop of two Python processes doing no
+   work. Each window is compared with the mean of the two ping-pongs
+   measured just before and just after it: this machine's speed drifts by
+   tens of percent within a minute, so a ratio of measurements taken far
+   apart is mostly that drift.
+3. in-process replay (skip with --no-replay): the simulator's command
    callback and the controller's state callback called in turn in one
    process on each other's serialized output, no DDS between them, back to
    back and with 0.2 ms pauses between calls: what the nodes' own work
@@ -26,8 +31,9 @@ a bare rclpy ping-pong measured in the same run.
 
 Prints a table (with the load average at the start and the end: the
 machine may be shared) and the two targets of issue 5: faster than real
-time, and the closed loop at >= 70% of the ping-pong rate. Every process is stopped
-at the end (SIGINT to its process group, then SIGKILL).
+time, and the closed loop at >= 70% of the ping-pong rate (judged on the
+median of the windows' ratios; each window's is printed). Every process
+is stopped at the end (SIGINT to its process group, then SIGKILL).
 """
 
 from __future__ import annotations
@@ -163,13 +169,13 @@ PAUSE_CASES = (0.0, 2e-4)
 # -- orchestration --------------------------------------------------------------
 
 class Proc:
-    def __init__(self, argv, log):
+    def __init__(self, argv, log, env=None):
         self.log_path = log
         self._log = open(log, 'wb')
         self.popen = subprocess.Popen(argv, stdout=self._log,
                                       stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL,
-                                      start_new_session=True)
+                                      start_new_session=True, env=env)
 
     def output(self):
         self._log.flush()
@@ -202,14 +208,17 @@ class Proc:
 
 def pingpong(args, logdir, tag):
     me = [sys.executable, str(Path(__file__).resolve())]
+    # a domain of its own: the paused loop's participants must not discover
+    # these (and work through that discovery when they resume)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.pingpong_domain))
     procs = []
     try:
-        pong = Proc(me + ['--role', 'pong'], logdir / f'pong_{tag}.log')
+        pong = Proc(me + ['--role', 'pong'], logdir / f'pong_{tag}.log', env)
         procs.append(pong)
         pong.wait_for('READY', 30)
         ping = Proc(me + ['--role', 'ping', '--joints', str(args.joints),
                           '--duration', str(args.pingpong_duration),
-                          '--warmup', '1.0'], logdir / f'ping_{tag}.log')
+                          '--warmup', '1.0'], logdir / f'ping_{tag}.log', env)
         procs.append(ping)
         line = ping.wait_for('PINGPONG', args.pingpong_duration + 60)
         _, count, secs = line.split()
@@ -219,15 +228,25 @@ def pingpong(args, logdir, tag):
             p.stop()
 
 
-def closed_loop(args, logdir, config):
+def closed_loop(args, logdir, config, between):
+    """The loop measured in ``args.rounds`` windows of ``args.duration /
+    args.rounds`` s of wall time. Before the first window and after each
+    one the loop is paused (the controller's ~/stop: in lockstep the
+    simulator then waits, idle; ~/start resumes it, tracking the plan
+    again from its start) and ``between()`` runs: the ping-pong, so that
+    each window
+    has a ping-pong measured just before and just after it, on the same
+    machine state (its speed drifts by tens of percent over a minute).
+    Returns (per-window results, the results of ``between``)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.serialization import deserialize_message
+    from std_srvs.srv import Trigger
     from tspfl_msgs.msg import ControllerState, SimulatorStatus
-    me = [sys.executable, str(Path(__file__).resolve())]
     procs = []
     statuses, compute = [], []
+    windows, peers = [], []
     try:
         # the short plan: the tests' publisher (the planner's search cut at
         # --depth, published on /plan transient-local)
@@ -238,12 +257,12 @@ def closed_loop(args, logdir, config):
         procs.append(plan)
         plan_duration = float(plan.wait_for('PUBLISHED', 300).split()[2])
         ros = ['--ros-args', '--params-file', str(config)]
-        procs.append(Proc(['sim_node'] + ros + ['-p', 'sim:mode:=lockstep',
-                                                '-p', 'sim:status_period:=0.5'],
-                          logdir / 'sim.log'))
-        procs.append(Proc(['controller_node'] + ros
-                          + ['-p', 'controller:replan.enabled:=false'],
-                          logdir / 'controller.log'))
+        procs += [Proc(['sim_node'] + ros + ['-p', 'sim:mode:=lockstep',
+                                            '-p', 'sim:status_period:=0.5'],
+                      logdir / 'sim.log'),
+                 Proc(['controller_node'] + ros
+                      + ['-p', 'controller:replan.enabled:=false'],
+                      logdir / 'controller.log')]
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
         node = Node('bench_observer', context=ctx)
@@ -262,6 +281,21 @@ def closed_loop(args, logdir, config):
                                      (time.monotonic(), m)), 10)
         node.create_subscription(ControllerState, '/controller_state',
                                  on_state, 10, raw=True)
+
+        def spin_for(seconds):
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.05)
+
+        clients = {name: node.create_client(Trigger, f'/controller/{name}')
+                   for name in ('stop', 'start')}
+
+        def call(name):
+            future = clients[name].call_async(Trigger.Request())
+            executor.spin_until_future_complete(future, timeout_sec=30.0)
+            if not (future.done() and future.result().success):
+                raise RuntimeError(f'/controller/{name} failed: '
+                                   f'{future.result()}')
         deadline = time.monotonic() + 120
         # wait until the loop runs (sim time advancing)
         while time.monotonic() < deadline:
@@ -272,16 +306,32 @@ def closed_loop(args, logdir, config):
             raise RuntimeError('the closed loop did not start:\n'
                                + procs[1].output()[-1500:]
                                + procs[2].output()[-1500:])
-        statuses.clear()
         compute.clear()
-        t_end = time.monotonic() + args.duration
-        while time.monotonic() < t_end:
-            executor.spin_once(timeout_sec=0.05)
+        for _ in range(args.rounds):
+            call('stop')
+            peers.append(between())
+            call('start')
+            spin_for(0.6)           # statuses sent before the pause drain
+            statuses.clear()
+            spin_for(args.duration / args.rounds)
+            windows.append(_window(statuses))
+        call('stop')
+        peers.append(between())
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     finally:
         for p in reversed(procs):
             p.stop()
+    ctl = sorted(compute)
+    return [dict(w, ctl_mean=sum(ctl) / len(ctl) if ctl else float('nan'),
+                 ctl_p95=ctl[int(0.95 * (len(ctl) - 1))] if ctl
+                 else float('nan'),
+                 ctl_samples=len(ctl), plan_duration=plan_duration)
+            for w in windows], peers
+
+
+def _window(statuses):
+    """Rates of one measuring window from its /sim/status messages."""
     if len(statuses) < 3:
         raise RuntimeError('too few /sim/status messages')
     (w0, s0), (w1, s1) = statuses[0], statuses[-1]
@@ -290,15 +340,11 @@ def closed_loop(args, logdir, config):
     wall = w1 - w0
     cycles = (s1.steps - s0.steps) / round(s1.publish_period / s1.physics_step)
     rest = [m for _, m in statuses[1:]]
-    step_ct = sum(m.step_compute_time for m in rest) / len(rest)
-    cycle_ct = sum(m.cycle_compute_time for m in rest) / len(rest)
-    ctl = sorted(compute)
     return dict(sim_per_wall=sim_s / wall, cycles_per_s=cycles / wall,
-                sim_step=step_ct, sim_cycle=cycle_ct,
-                ctl_mean=sum(ctl) / len(ctl) if ctl else float('nan'),
-                ctl_p95=ctl[int(0.95 * (len(ctl) - 1))] if ctl else float('nan'),
-                ctl_samples=len(ctl), control_period=s1.publish_period,
-                physics_step=s1.physics_step, plan_duration=plan_duration)
+                sim_step=sum(m.step_compute_time for m in rest) / len(rest),
+                sim_cycle=sum(m.cycle_compute_time for m in rest) / len(rest),
+                control_period=s1.publish_period,
+                physics_step=s1.physics_step)
 
 
 def replay(args, logdir, config):
@@ -329,9 +375,13 @@ def main():
     ap.add_argument('--no-replay', action='store_true',
                     help='skip the in-process replay of the two callbacks')
     ap.add_argument('--robot', default='paaaa', help='config/<robot>.yaml')
-    ap.add_argument('--duration', type=float, default=8.0,
-                    help='s of wall time the closed loop is measured')
-    ap.add_argument('--pingpong-duration', type=float, default=5.0)
+    ap.add_argument('--duration', type=float, default=9.0,
+                    help='s of wall time the closed loop is measured, '
+                         'in all its windows')
+    ap.add_argument('--rounds', type=int, default=3,
+                    help='windows of the closed loop, each between two '
+                         'ping-pong measurements')
+    ap.add_argument('--pingpong-duration', type=float, default=3.0)
     ap.add_argument('--warmup', type=float, default=1.0)
     ap.add_argument('--joints', type=int, default=5)
     ap.add_argument('--pattern', default='PAAAA')
@@ -351,38 +401,55 @@ def main():
     pattern = yaml.safe_load(config.read_text())['/**']['ros__parameters'][
         'robot.pattern']
     args.pattern, args.joints = pattern, len(pattern)
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(60, 101)))
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(60, 100)))
+    args.pingpong_domain = int(os.environ['ROS_DOMAIN_ID']) % 101 + 1
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import tempfile
     logdir = Path(tempfile.mkdtemp(prefix='tspfl_bench_'))
     print(f'closed-loop bench: {pattern}, domain {os.environ["ROS_DOMAIN_ID"]}'
           f', logs in {logdir}', flush=True)
     load0 = os.getloadavg()
-    pp1 = pingpong(args, logdir, 'before')
-    print(f'  ping-pong (before): {pp1:.0f} round trips/s', flush=True)
-    cl = closed_loop(args, logdir, config)
-    print(f'  closed loop: {cl["cycles_per_s"]:.0f} cycles/s', flush=True)
-    pp2 = pingpong(args, logdir, 'after')
-    print(f'  ping-pong (after): {pp2:.0f} round trips/s', flush=True)
+    tags = iter(range(1000))
+
+    def between():
+        pp = pingpong(args, logdir, str(next(tags)))
+        print(f'  ping-pong: {pp:.0f} round trips/s', flush=True)
+        return pp
+    windows, pps = closed_loop(args, logdir, config, between)
+    for w in windows:
+        print(f'  closed loop: {w["cycles_per_s"]:.0f} cycles/s', flush=True)
     rep = {} if args.no_replay else replay(args, logdir, config)
     load1 = os.getloadavg()
-    pp = (pp1 + pp2) / 2
-    ratio = cl['cycles_per_s'] / pp
+    # each window against the ping-pongs measured just before and after it
+    ratios = [w['cycles_per_s'] / ((pps[i] + pps[i + 1]) / 2)
+              for i, w in enumerate(windows)]
+    ratio = statistics.median(ratios)
+    med = {k: statistics.median(w[k] for w in windows)
+           for k in ('cycles_per_s', 'sim_per_wall', 'sim_step',
+                     'sim_cycle')}
+    cl = dict(windows[0], **med)
+    pp = statistics.median(pps)
+
+    def each(values, fmt):
+        return ' / '.join(fmt.format(v) for v in values)
     rows = [
         ('physics step / control period', f'{cl["physics_step"] * 1e3:g} ms / '
                                           f'{cl["control_period"] * 1e3:g} ms'),
-        ('bare ping-pong, JointState', f'{pp1:.0f} / {pp2:.0f} round trips/s '
-                                       '(before / after)'),
-        ('closed loop (lockstep)', f'{cl["cycles_per_s"]:.0f} cycles/s'),
-        ('sim time per wall second', f'{cl["sim_per_wall"]:.2f} s/s'),
-        ('closed loop / ping-pong', f'{100 * ratio:.0f}%'),
+        ('bare ping-pong, JointState', each(pps, '{:.0f}') +
+         ' round trips/s (before, between and after the windows)'),
+        ('closed loop (lockstep), per window', each(
+            [w['cycles_per_s'] for w in windows], '{:.0f}') + ' cycles/s'),
+        ('sim time per wall second', f'{cl["sim_per_wall"]:.2f} s/s (median)'),
+        ('closed loop / ping-pong, per window', each(
+            [100 * r for r in ratios], '{:.0f}%') +
+         f' (median {100 * ratio:.0f}%)'),
         ('sim: command in -> state out', f'{cl["sim_step"] * 1e6:.0f} us'),
         ('sim: whole cycle (+ markers)', f'{cl["sim_cycle"] * 1e6:.0f} us'),
         ('controller: state in -> command', f'{cl["ctl_mean"] * 1e6:.0f} us mean, '
                                             f'{cl["ctl_p95"] * 1e6:.0f} us p95 '
                                             f'({cl["ctl_samples"]} samples)'),
         ('cycle time, DDS round trip', f'{1e6 / cl["cycles_per_s"]:.0f} us, '
-                                       f'{1e6 / pp:.0f} us'),
+                                       f'{1e6 / pp:.0f} us (medians)'),
     ] + [
         (f'in-process replay, {"back to back" if not pause else f"{pause * 1e3:g} ms pauses"}',
          f'sim {sim_us:.0f} us, controller {ctl_us:.0f} us per cycle')
@@ -404,7 +471,9 @@ def main():
           f'{1 / cl["control_period"]:.0f} Hz control: '
           f'{"MET" if faster else "NOT MET"} ({cl["sim_per_wall"]:.2f} x)')
     print(f'target: closed loop >= 70% of ping-pong: '
-          f'{"MET" if ratio >= 0.7 else "NOT MET"} ({100 * ratio:.0f}%)')
+          f'{"MET" if ratio >= 0.7 else "NOT MET"} (median of the windows '
+          f'{100 * ratio:.0f}%; {sum(r >= 0.7 for r in ratios)} of '
+          f'{len(ratios)} windows at 70% or more)')
     return 0
 
 
