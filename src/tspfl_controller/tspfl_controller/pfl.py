@@ -121,7 +121,7 @@ class PflMap:
 # sigma_min^2 / sigma_max^2 >= this (condition number <= 1e3): the normal
 # equations then lose at most ~1e-10 relative. Anything else (p > 2, rank
 # loss, worse conditioning) goes through the SVD.
-_CLOSED_FORM_MIN_RATIO2 = 1e-6
+CLOSED_FORM_MIN_RATIO2 = 1e-6
 
 
 def _eliminate_passive(robot: Robot, M, b, J, drift):
@@ -166,7 +166,7 @@ def _eliminate_passive(robot: Robot, M, b, J, drift):
 def _gram_inverse(A, damping: float, inverse: bool = True):
     """((A A^T + damping^2 I)^-1, sigma_min(A)) in closed form, for A with
     p <= 2 rows and at least as many columns, well conditioned
-    (sigma_min^2 / sigma_max^2 >= _CLOSED_FORM_MIN_RATIO2); None otherwise.
+    (sigma_min^2 / sigma_max^2 >= CLOSED_FORM_MIN_RATIO2); None otherwise.
     With ``inverse=False`` the first entry is None (only sigma_min is
     wanted: the array is not built).
 
@@ -185,7 +185,7 @@ def _gram_inverse(A, damping: float, inverse: bool = True):
         (a, b), (_, d) = A.dot(A.T).tolist()
         det = a * d - b * b
         tr = a + d
-        if not det > _CLOSED_FORM_MIN_RATIO2 * tr * tr:
+        if not det > CLOSED_FORM_MIN_RATIO2 * tr * tr:
             return None
         smax2 = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - det, 0.0))
         sigma_min = math.sqrt(det / smax2)

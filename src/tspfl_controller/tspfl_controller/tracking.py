@@ -38,7 +38,7 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from tspfl_controller.pfl import _CLOSED_FORM_MIN_RATIO2, pfl_map
+from tspfl_controller.pfl import CLOSED_FORM_MIN_RATIO2, pfl_map
 from tspfl_controller.task_space import PointPolar, TaskSpace, frozen_instance
 from tspfl_controller.tracking_kernel import (ANGLE, RADIUS, STATUS_OK,
                                               track)
@@ -316,7 +316,7 @@ class TrackingLaw:
             q, dq, *self._chain, ref.y, ref.dy, ref.ddy, ref.q, ref.dq,
             ref.ddq, ref.tau, ref.K if use_K else self._no_K, use_K,
             *self._gains, gains.damping, gains.rank_threshold,
-            _CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
+            CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
             tau_unclipped, v, y, dy, err, saturated)
         if status != STATUS_OK:
             # the reference law: the same answer where the closed form
