@@ -5,24 +5,25 @@ a bare rclpy ping-pong measured in the same run.
     source setup_env.sh
     python bench/closed_loop_bench.py [--robot paaaa] [--duration 9] [--rounds 3]
 
-1. closed loop: sim_node (lockstep, the config's physics step and publish
-   period) and controller_node (tracking a short plan from the planner's own
+1. closed loop, in --rounds windows of --duration / --rounds s of wall
+   time: sim_node (lockstep, the config's physics step and publish period)
+   and controller_node (tracking a short plan from the planner's own
    search, then holding its last target; re-planning off, no planner
-   process) run, measured in --rounds windows of --duration / --rounds s
-   of wall time: control cycles per wall second, sim-time seconds per wall
+   process), started afresh for each window and measured once sim time
+   passes 2 s: control cycles per wall second, sim-time seconds per wall
    second, the simulator's per-cycle compute time (from /sim/status:
    command in -> state out, and its whole cycle) and the controller's
    (ControllerState.compute_time: state in -> command out).
-2. ping-pong, before the first window, between windows and after the last
-   (the loop paused meanwhile by the controller's ~/stop, resumed by
-   ~/start): two processes, in a ROS domain of their own, bounce a
+2. ping-pong, before the first window, between windows and after the
+   last, with no node of the loop running (only the plan's publisher,
+   idle): two processes, in a ROS domain of their own, bounce a
    sensor_msgs/JointState of the robot's size (5 joints for PAAAA, like
    /joint_states) as fast as they can; the round trips per second are the
    rate DDS and rclpy allow a closed loop of two Python processes doing no
-   work. Each window is compared with the mean of the two ping-pongs
-   measured just before and just after it: this machine's speed drifts by
-   tens of percent within a minute, so a ratio of measurements taken far
-   apart is mostly that drift.
+   work. Each window is compared with the mean
+   of the two ping-pongs measured just before and just after it: this
+   machine's speed drifts by tens of percent within a minute, so a ratio
+   of measurements taken far apart is mostly that drift.
 3. in-process replay (skip with --no-replay): the simulator's command
    callback and the controller's state callback called in turn in one
    process on each other's serialized output, no DDS between them, back to
@@ -228,41 +229,40 @@ def pingpong(args, logdir, tag):
             p.stop()
 
 
-def closed_loop(args, logdir, config, between):
-    """The loop measured in ``args.rounds`` windows of ``args.duration /
-    args.rounds`` s of wall time. Before the first window and after each
-    one the loop is paused (the controller's ~/stop: in lockstep the
-    simulator then waits, idle; ~/start resumes it, tracking the plan
-    again from its start) and ``between()`` runs: the ping-pong, so that
-    each window
-    has a ping-pong measured just before and just after it, on the same
-    machine state (its speed drifts by tens of percent over a minute).
-    Returns (per-window results, the results of ``between``)."""
+def start_plan(args, logdir):
+    """The short plan: the tests' publisher (the planner's search cut at
+    --depth, published on /plan transient-local), kept for every window.
+    Returns (its Proc, the plan's duration in s)."""
+    plan = Proc([sys.executable,
+                 str(REPO / 'test' / 'helpers' / 'publish_plan.py'),
+                 '--pattern', args.pattern, '--depth', str(args.depth)],
+                logdir / 'plan.log')
+    try:
+        return plan, float(plan.wait_for('PUBLISHED', 300).split()[2])
+    except BaseException:
+        plan.stop()
+        raise
+
+
+def closed_loop(args, logdir, config, tag, seconds):
+    """One window: sim_node and controller_node started afresh, the loop
+    measured for ``seconds`` of wall time once it runs (sim time past 2 s),
+    both stopped again (so nothing of theirs runs during the ping-pongs)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.serialization import deserialize_message
-    from std_srvs.srv import Trigger
     from tspfl_msgs.msg import ControllerState, SimulatorStatus
-    procs = []
     statuses, compute = [], []
-    windows, peers = [], []
+    ros = ['--ros-args', '--params-file', str(config)]
+    procs = []
     try:
-        # the short plan: the tests' publisher (the planner's search cut at
-        # --depth, published on /plan transient-local)
-        plan = Proc([sys.executable,
-                     str(REPO / 'test' / 'helpers' / 'publish_plan.py'),
-                     '--pattern', args.pattern, '--depth', str(args.depth)],
-                    logdir / 'plan.log')
-        procs.append(plan)
-        plan_duration = float(plan.wait_for('PUBLISHED', 300).split()[2])
-        ros = ['--ros-args', '--params-file', str(config)]
         procs += [Proc(['sim_node'] + ros + ['-p', 'sim:mode:=lockstep',
                                             '-p', 'sim:status_period:=0.5'],
-                      logdir / 'sim.log'),
-                 Proc(['controller_node'] + ros
-                      + ['-p', 'controller:replan.enabled:=false'],
-                      logdir / 'controller.log')]
+                       logdir / f'sim_{tag}.log'),
+                  Proc(['controller_node'] + ros
+                       + ['-p', 'controller:replan.enabled:=false'],
+                       logdir / f'controller_{tag}.log')]
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
         node = Node('bench_observer', context=ctx)
@@ -281,21 +281,6 @@ def closed_loop(args, logdir, config, between):
                                      (time.monotonic(), m)), 10)
         node.create_subscription(ControllerState, '/controller_state',
                                  on_state, 10, raw=True)
-
-        def spin_for(seconds):
-            t_end = time.monotonic() + seconds
-            while time.monotonic() < t_end:
-                executor.spin_once(timeout_sec=0.05)
-
-        clients = {name: node.create_client(Trigger, f'/controller/{name}')
-                   for name in ('stop', 'start')}
-
-        def call(name):
-            future = clients[name].call_async(Trigger.Request())
-            executor.spin_until_future_complete(future, timeout_sec=30.0)
-            if not (future.done() and future.result().success):
-                raise RuntimeError(f'/controller/{name} failed: '
-                                   f'{future.result()}')
         deadline = time.monotonic() + 120
         # wait until the loop runs (sim time advancing)
         while time.monotonic() < deadline:
@@ -304,30 +289,23 @@ def closed_loop(args, logdir, config, between):
                 break
         else:
             raise RuntimeError('the closed loop did not start:\n'
-                               + procs[1].output()[-1500:]
-                               + procs[2].output()[-1500:])
+                               + procs[0].output()[-1500:]
+                               + procs[1].output()[-1500:])
+        statuses.clear()
         compute.clear()
-        for _ in range(args.rounds):
-            call('stop')
-            peers.append(between())
-            call('start')
-            spin_for(0.6)           # statuses sent before the pause drain
-            statuses.clear()
-            spin_for(args.duration / args.rounds)
-            windows.append(_window(statuses))
-        call('stop')
-        peers.append(between())
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     finally:
         for p in reversed(procs):
             p.stop()
     ctl = sorted(compute)
-    return [dict(w, ctl_mean=sum(ctl) / len(ctl) if ctl else float('nan'),
-                 ctl_p95=ctl[int(0.95 * (len(ctl) - 1))] if ctl
-                 else float('nan'),
-                 ctl_samples=len(ctl), plan_duration=plan_duration)
-            for w in windows], peers
+    return dict(_window(statuses),
+                ctl_mean=sum(ctl) / len(ctl) if ctl else float('nan'),
+                ctl_p95=ctl[int(0.95 * (len(ctl) - 1))] if ctl
+                else float('nan'), ctl_samples=len(ctl))
 
 
 def _window(statuses):
@@ -409,15 +387,22 @@ def main():
     print(f'closed-loop bench: {pattern}, domain {os.environ["ROS_DOMAIN_ID"]}'
           f', logs in {logdir}', flush=True)
     load0 = os.getloadavg()
-    tags = iter(range(1000))
 
-    def between():
-        pp = pingpong(args, logdir, str(next(tags)))
+    def ping(tag):
+        pp = pingpong(args, logdir, tag)
         print(f'  ping-pong: {pp:.0f} round trips/s', flush=True)
         return pp
-    windows, pps = closed_loop(args, logdir, config, between)
-    for w in windows:
-        print(f'  closed loop: {w["cycles_per_s"]:.0f} cycles/s', flush=True)
+    plan, _ = start_plan(args, logdir)
+    try:
+        pps, windows = [ping('0')], []
+        for i in range(args.rounds):
+            windows.append(closed_loop(args, logdir, config, str(i),
+                                       args.duration / args.rounds))
+            print(f'  closed loop: {windows[-1]["cycles_per_s"]:.0f} '
+                  f'cycles/s', flush=True)
+            pps.append(ping(str(i + 1)))
+    finally:
+        plan.stop()
     rep = {} if args.no_replay else replay(args, logdir, config)
     load1 = os.getloadavg()
     # each window against the ping-pongs measured just before and after it
@@ -426,7 +411,8 @@ def main():
     ratio = statistics.median(ratios)
     med = {k: statistics.median(w[k] for w in windows)
            for k in ('cycles_per_s', 'sim_per_wall', 'sim_step',
-                     'sim_cycle')}
+                     'sim_cycle', 'ctl_mean', 'ctl_p95')}
+    med['ctl_samples'] = sum(w['ctl_samples'] for w in windows)
     cl = dict(windows[0], **med)
     pp = statistics.median(pps)
 
@@ -443,11 +429,12 @@ def main():
         ('closed loop / ping-pong, per window', each(
             [100 * r for r in ratios], '{:.0f}%') +
          f' (median {100 * ratio:.0f}%)'),
-        ('sim: command in -> state out', f'{cl["sim_step"] * 1e6:.0f} us'),
-        ('sim: whole cycle (+ markers)', f'{cl["sim_cycle"] * 1e6:.0f} us'),
+        ('sim: command in -> state out', f'{cl["sim_step"] * 1e6:.0f} us (median)'),
+        ('sim: whole cycle (+ markers)', f'{cl["sim_cycle"] * 1e6:.0f} us (median)'),
         ('controller: state in -> command', f'{cl["ctl_mean"] * 1e6:.0f} us mean, '
                                             f'{cl["ctl_p95"] * 1e6:.0f} us p95 '
-                                            f'({cl["ctl_samples"]} samples)'),
+                                            f'(medians of the windows; '
+                                            f'{cl["ctl_samples"]} samples)'),
         ('cycle time, DDS round trip', f'{1e6 / cl["cycles_per_s"]:.0f} us, '
                                        f'{1e6 / pp:.0f} us (medians)'),
     ] + [

@@ -46,6 +46,7 @@ def test_rk4_steps_follow_pinocchio_rk4(pattern):
     q = rng.uniform(-1.0, 1.0, robot.n)
     dq = rng.normal(0.0, 1.0, robot.n)
     q_pin, dq_pin = q.copy(), dq.copy()
+    q_start = q.copy()
     for k in range(100):
         tau = robot.full_torque(rng.normal(0.0, 1.0, robot.actuated.size))
         q0, dq0 = q.copy(), dq.copy()
@@ -58,4 +59,4 @@ def test_rk4_steps_follow_pinocchio_rk4(pattern):
             q_pin, dq_pin = rk4_step(robot, q_pin, dq_pin, tau, 1e-3)
     np.testing.assert_allclose(q, q_pin, rtol=0, atol=1e-11)
     np.testing.assert_allclose(dq, dq_pin, rtol=0, atol=1e-10)
-    assert np.abs(q - q0).max() > 1e-3          # it did move
+    assert np.abs(q - q_start).max() > 1e-2      # it did move

@@ -1,7 +1,10 @@
 """The compiled tracking law (tracking.TrackingLaw) is tracking_control:
 to round-off where it runs compiled, exactly where it defers. No rclpy."""
 
+import dataclasses
+import itertools
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -43,27 +46,34 @@ def _same(robot, a, b, tol):
 def test_compiled_law_equals_the_reference(pattern, task_name):
     """Random states and references, with and without the plan's feedback
     gains, feed-forward on and off, clipping on and off."""
-    rng = np.random.default_rng(len(pattern) * 7 + len(task_name))
-    robot = Robot.from_pattern(pattern)
+    rng = np.random.default_rng(zlib.crc32(f'{pattern} {task_name}'.encode()))
+    n = len(pattern)
+    lengths = rng.uniform(0.1, 0.4, n)        # unequal links throughout
+    robot = Robot.from_pattern(
+        pattern, mass=rng.uniform(0.5, 3.0, n), length=lengths,
+        inertia=rng.uniform(0.01, 0.08, n),
+        com_distance=lengths * rng.uniform(0.2, 0.8, n),
+        torque_limit=rng.uniform(1.0, 4.0, pattern.count('A')))
     task = make_task_space(task_name)
     p = task.dim
     calls = deferred = 0
-    for feedforward in (True, False):
-        for clip in (True, False):
-            gains = TrackingGains(kp=[100.0, 60.0][:p], kd=[20.0, 15.0][:p],
-                                  feedforward=feedforward)
-            law = TrackingLaw(robot, task, gains, clip=clip)
-            assert law.compiled
-            for k in range(25):
-                q = rng.uniform(-np.pi, np.pi, robot.n)
-                dq = rng.normal(0.0, 2.0, robot.n)
-                ref = _reference(robot, p, rng, q, dq, with_K=k % 2 == 1)
-                want = tracking_control(robot, task, q, dq, ref, gains,
-                                        clip=clip)
-                got = law(q, dq, ref)
-                _same(robot, want, got, 1e-8)
-            calls += 25
-            deferred += law.deferred
+    for feedforward, clip, plan_feedback in itertools.product(
+            (True, False), (True, False), (True, False)):
+        gains = TrackingGains(kp=[100.0, 60.0][:p], kd=[20.0, 15.0][:p],
+                              feedforward=feedforward,
+                              plan_feedback=plan_feedback)
+        law = TrackingLaw(robot, task, gains, clip=clip)
+        assert law.compiled
+        for k in range(25):
+            q = rng.uniform(-np.pi, np.pi, robot.n)
+            dq = rng.normal(0.0, 2.0, robot.n)
+            ref = _reference(robot, p, rng, q, dq, with_K=k % 2 == 1)
+            want = tracking_control(robot, task, q, dq, ref, gains,
+                                    clip=clip)
+            got = law(q, dq, ref)
+            _same(robot, want, got, 1e-8)
+        calls += 25
+        deferred += law.deferred
     if robot.actuated.size < p:     # (the Acrobot's l = 1 < p = 2)
         assert deferred == calls
     else:
@@ -100,6 +110,45 @@ def test_joint_task_spaces_use_the_reference_law():
     ref = _reference(robot, 4, rng, q, dq, with_K=False)
     want = tracking_control(robot, task, q, dq, ref, TrackingGains())
     assert np.array_equal(law(q, dq, ref).tau, want.tau)
+
+
+def _outcome(law, q, dq, ref):
+    try:
+        return law(q, dq, ref).tau.tolist()
+    except ValueError as exc:
+        return f'ValueError: {exc}'
+
+
+def test_references_it_cannot_take_go_to_the_reference_law():
+    """A list, a read-only array, a NaN or a wrong size in the reference:
+    the compiled law leaves the call to tracking_control, which answers it
+    (the same output) or refuses it (the same error)."""
+    robot = Robot.from_pattern('PAAAA')
+    task = make_task_space('com_polar')
+    law = TrackingLaw(robot, task)
+    rng = np.random.default_rng(8)
+    q, dq = rng.uniform(-2, 2, 5), rng.normal(0, 1, 5)
+    ref = _reference(robot, 2, rng, q, dq, with_K=True)
+    frozen = ref.y.copy()
+    frozen.flags.writeable = False
+    for other in (dataclasses.replace(ref, y=list(ref.y)),
+                  dataclasses.replace(ref, y=frozen)):
+        got = law(q, dq, other)
+        want = tracking_control(robot, task, q, dq, other, TrackingGains())
+        assert np.array_equal(got.tau, want.tau)
+    assert law.deferred == 2
+    nan_q = ref.q.copy()
+    nan_q[2] = math.nan                # the null-space reference: NaN
+    bad = [dataclasses.replace(ref, q=nan_q),
+           dataclasses.replace(ref, y=ref.y[:1]),
+           dataclasses.replace(ref, K=ref.K[:, :5])]
+    for other in bad:               # the same answer, or the same error
+        assert _outcome(law, q, dq, other) == _outcome(
+            lambda *a: tracking_control(robot, task, *a, TrackingGains()),
+            q, dq, other)
+    assert law.deferred == 2 + len(bad)
+    with pytest.raises(ValueError, match='damping'):
+        TrackingLaw(robot, task, TrackingGains(damping=-1.0))
 
 
 def test_bad_states_are_refused_as_by_the_reference():

@@ -40,7 +40,8 @@ import numpy as np
 
 from tspfl_controller.pfl import CLOSED_FORM_MIN_RATIO2, pfl_map
 from tspfl_controller.task_space import PointPolar, TaskSpace, frozen_instance
-from tspfl_controller.tracking_kernel import (ANGLE, RADIUS, STATUS_OK,
+from tspfl_controller.tracking_kernel import (ANGLE, RADIUS,
+                                              STATUS_FALLBACK, STATUS_OK,
                                               track)
 from tspfl_sim.chain import chain_params
 from tspfl_sim.dynamics import check_state
@@ -273,12 +274,18 @@ class TrackingLaw:
 
     ``law(q, dq, ref)`` returns a :class:`TrackingOutput`; it raises
     ValueError where ``tracking_control`` does (a non-finite or wrongly
-    sized state, a point at the pivot). ``deferred`` counts the calls the
-    compiled law left to the reference law.
+    sized state or reference, a point at the pivot), because every call
+    the compiled law cannot answer as the reference would goes to the
+    reference: a reference of other sizes or types than the compiled law
+    takes (lists, read-only arrays), a non-finite result, or a state where
+    the closed form does not hold. ``deferred`` counts those calls.
     """
 
     def __init__(self, robot: Robot, task: TaskSpace,
                  gains: TrackingGains = TrackingGains(), *, clip: bool = True):
+        if not (math.isfinite(gains.damping) and gains.damping >= 0.0):
+            raise ValueError(f'damping: must be finite and >= 0, got '
+                             f'{gains.damping}')
         self.robot, self.task, self.gains, self.clip = robot, task, gains, clip
         self.deferred = 0
         self.compiled = isinstance(task, PointPolar)
@@ -312,15 +319,22 @@ class TrackingLaw:
         tau, tau_unclipped = np.empty(n), np.empty(n)
         v, y, dy, err = np.empty(p), np.empty(p), np.empty(p), np.empty(p)
         saturated = np.empty(n, dtype=np.bool_)
-        status, sigma_min = track(
-            q, dq, *self._chain, ref.y, ref.dy, ref.ddy, ref.q, ref.dq,
-            ref.ddq, ref.tau, ref.K if use_K else self._no_K, use_K,
-            *self._gains, gains.damping, gains.rank_threshold,
-            CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
-            tau_unclipped, v, y, dy, err, saturated)
+        try:
+            status, sigma_min = track(
+                q, dq, *self._chain, ref.y, ref.dy, ref.ddy, ref.q, ref.dq,
+                ref.ddq, ref.tau, ref.K if use_K else self._no_K, use_K,
+                *self._gains, gains.damping, gains.rank_threshold,
+                CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
+                tau_unclipped, v, y, dy, err, saturated)
+        except TypeError:       # not writable float64 arrays: not for it
+            status = STATUS_FALLBACK
+        if status == STATUS_OK and not math.isfinite(
+                sum(tau_unclipped.tolist())):
+            status = STATUS_FALLBACK        # e.g. a NaN in the reference
         if status != STATUS_OK:
             # the reference law: the same answer where the closed form
-            # does not hold, and its error message at the pivot
+            # does not hold, and its errors (a point at the pivot, a
+            # non-finite reference)
             self.deferred += 1
             return tracking_control(self.robot, self.task, q, dq, ref,
                                     gains, clip=self.clip)

@@ -53,11 +53,26 @@ def track(q, dq, inertia, beta, ggamma, passive, actuated, w, coords,
     """The law at (q, dq) for one reference sample; writes tau, tau_unclipped
     (n,), v, y, dy, err (p,) and saturated (n,). Returns (status,
     sigma_min). ``coords`` (p,) holds ANGLE / RADIUS; ``limits`` (l,) the
-    actuated torque limits; ``K`` (p, 2n) is read when ``use_K``."""
+    actuated torque limits; ``K`` (p, 2n) is read when ``use_K``. Arrays
+    of other sizes: STATUS_FALLBACK, nothing read."""
     n = q.shape[0]
     p = coords.shape[0]
     m = passive.shape[0]
     l = actuated.shape[0]
+    # nothing below checks an index: every size first
+    if not (dq.shape[0] == n and inertia.shape[0] == n and beta.shape[0] == n
+            and beta.shape[1] == n and ggamma.shape[0] == n
+            and w.shape[0] == n and m + l == n and y_d.shape[0] == p
+            and dy_d.shape[0] == p and ddy_d.shape[0] == p
+            and q_d.shape[0] == n and dq_d.shape[0] == n
+            and ddq_d.shape[0] == n and tau_d.shape[0] == n
+            and (not use_K or (K.shape[0] == p and K.shape[1] == 2 * n))
+            and kp.shape[0] == p and kd.shape[0] == p
+            and limits.shape[0] == l and tau.shape[0] == n
+            and tau_unclipped.shape[0] == n and v.shape[0] == p
+            and y.shape[0] == p and dy.shape[0] == p and err.shape[0] == p
+            and saturated.shape[0] == n):
+        return STATUS_FALLBACK, 0.0
     M = np.empty((n, n))
     bias = np.empty(n)
     sn = np.empty(n)

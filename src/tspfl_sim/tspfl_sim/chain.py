@@ -21,6 +21,12 @@ In absolute link angles theta = S q (S lower-triangular ones):
 and in relative angles M = S^T M_theta S, h + phi = S^T (h_theta + phi_theta).
 A chain point p = sum_i w_i (sin theta_i, cos theta_i) (horizontal, downward)
 is the COM for w = gamma / m_total and the tip for w = l.
+
+numba caches each compiled function on disk, checked against its own file
+only: after changing this file, functions of other files that call into it
+keep their stale machine code. ``setup_env.sh`` names the cache directory
+by a hash of every numba source for that reason; outside it, delete the
+``*.nbi``/``*.nbc`` files in the packages' ``__pycache__`` after a change.
 """
 
 from __future__ import annotations
