@@ -31,6 +31,19 @@ STATUS_AT_PIVOT = 2      # the point is at the pivot: polar coordinates fail
 ANGLE, RADIUS = 0, 1     # codes of ``coords``
 
 
+@numba.njit(cache=True, nogil=True)
+def _product(A, B):
+    """A B, summed in index order (small matrices)."""
+    out = np.empty((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(B.shape[1]):
+            t = 0.0
+            for j in range(A.shape[1]):
+                t += A[i, j] * B[j, k]
+            out[i, k] = t
+    return out
+
+
 def _signature():
     """track's argument types, declared so that it compiles once, at import
     (numba caches it on disk), and never again for an array of another
@@ -216,20 +229,8 @@ def track(q, dq, inertia, beta, ggamma, passive, actuated, w, coords,
         return STATUS_FALLBACK, 0.0
     if not sigma_min >= rank_threshold:
         return STATUS_FALLBACK, sigma_min
-    Q = np.empty((l, p))
-    for j in range(l):
-        for k in range(p):
-            t = 0.0
-            for i in range(p):
-                t += Jbar[i, j] * Gi[i, k]
-            Q[j, k] = t
-    G = np.empty((l, p))
-    for i in range(l):
-        for k in range(p):
-            t = 0.0
-            for j in range(l):
-                t += Mbar[i, j] * Q[j, k]
-            G[i, k] = t
+    Q = _product(Jbar.T, Gi)
+    G = _product(Mbar, Q)
 
     # v: the plan's feedback on the whole state, or PD on y (angle errors
     # wrapped to (-pi, pi])

@@ -82,21 +82,30 @@ def chain_params(robot: Robot) -> ChainParams:
 
 
 @numba.njit(cache=True, nogil=True)
-def accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
-    """q'' of one state into ``out`` (closed form above, Cholesky solve);
-    sn, cs, rhs (n,) and L (n, n) are scratch."""
-    # sin and cos of the absolute angles only; the differences' follow by
-    # the angle-difference identities (2n trig calls instead of 2n^2). ``out``
-    # holds the squared absolute rates until the solution is written.
-    n = q.shape[0]
+def absolute_into(q, dq, sn, cs, om):
+    """sin and cos of the absolute link angles theta = S q, and the absolute
+    rates theta' = S q', into sn, cs, om (n,). Only these trig calls are
+    needed: the differences' follow by the angle-difference identities
+    (2n calls instead of 2n^2)."""
     a = 0.0
     rate = 0.0
-    for i in range(n):
+    for i in range(q.shape[0]):
         a += q[i]
         rate += dq[i]
         sn[i] = np.sin(a)
         cs[i] = np.cos(a)
-        out[i] = rate * rate
+        om[i] = rate
+
+
+@numba.njit(cache=True, nogil=True)
+def accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
+    """q'' of one state into ``out`` (closed form above, Cholesky solve);
+    sn, cs, rhs (n,) and L (n, n) are scratch."""
+    # ``out`` holds the squared absolute rates until the solution is written
+    n = q.shape[0]
+    absolute_into(q, dq, sn, cs, out)
+    for i in range(n):
+        out[i] = out[i] * out[i]
     for i in range(n):
         r = tau[i] - ggamma[i] * sn[i]
         if i + 1 < n:
@@ -198,14 +207,7 @@ def dynamics_into(q, dq, inertia, beta, ggamma, M, bias, sn, cs, om):
     ``M`` and ``bias``; sn, cs, om (n,) scratch (left holding sin, cos and
     the absolute rates)."""
     n = q.shape[0]
-    a = 0.0
-    rate = 0.0
-    for i in range(n):
-        a += q[i]
-        rate += dq[i]
-        sn[i] = np.sin(a)
-        cs[i] = np.cos(a)
-        om[i] = rate
+    absolute_into(q, dq, sn, cs, om)
     for i in range(n):
         r = ggamma[i] * sn[i]
         for j in range(n):
