@@ -140,11 +140,16 @@ class PointPolar(TaskSpace):
                            for c in coords)
         self.periodic = tuple(c == 'angle' for c in coords)
 
+    @staticmethod
+    def min_radius2(robot: Robot) -> float:
+        """r^2 (m^2) at or below which the point counts as at the pivot."""
+        return (1e-12 * robot.reach) ** 2
+
     def compute(self, robot, q, dq):
         (s, d), (ds, dd), (dds0, ddd0), Jyz = _planar_point(robot, q, dq,
                                                            self.point)
         r2 = s * s + d * d
-        if not r2 > (1e-12 * robot.reach) ** 2:
+        if not r2 > self.min_radius2(robot):
             raise ValueError(f'{self.names}: the {self.point} is at the '
                              f'pivot (r = {math.sqrt(r2):.1e} m), where polar '
                              f'coordinates are undefined')

@@ -299,7 +299,7 @@ class TrackingLaw:
                        else chain.lengths,
                        np.array([ANGLE if k == 'angle' else RADIUS
                                  for k in task.coords], dtype=np.int64),
-                       (1e-12 * robot.reach) ** 2)
+                       task.min_radius2(robot))
         p = task.dim
         kp, kd = (np.broadcast_to(np.asarray(x, dtype=float), (p,)).copy()
                   for x in (gains.kp, gains.kd))
