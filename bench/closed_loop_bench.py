@@ -9,11 +9,12 @@ a bare rclpy ping-pong measured in the same run.
    time: sim_node (lockstep, the config's physics step and publish period)
    and controller_node (tracking a short plan from the planner's own
    search, then holding its last target; re-planning off, no planner
-   process), started afresh for each window and measured once sim time
-   passes 2 s: control cycles per wall second, sim-time seconds per wall
-   second, the simulator's per-cycle compute time (from /sim/status:
-   command in -> state out, and its whole cycle) and the controller's
-   (ControllerState.compute_time: state in -> command out).
+   process), started afresh for each window and measured once the
+   simulator has taken 1,000 physics steps: control cycles per wall
+   second, sim-time seconds per wall second, the simulator's per-cycle
+   compute time (from /sim/status: command in -> state out, and its whole
+   cycle) and the controller's (ControllerState.compute_time: state in ->
+   command out).
 2. ping-pong, before the first window, between windows and after the
    last, with no node of the loop running (only the plan's publisher,
    idle): two processes, in a ROS domain of their own, bounce a
@@ -246,7 +247,7 @@ def start_plan(args, logdir):
 
 def closed_loop(args, logdir, config, tag, seconds):
     """One window: sim_node and controller_node started afresh, the loop
-    measured for ``seconds`` of wall time once it runs (sim time past 2 s),
+    measured for ``seconds`` of wall time once it runs (1,000 physics steps),
     both stopped again (so nothing of theirs runs during the ping-pongs)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

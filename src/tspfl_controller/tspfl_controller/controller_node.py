@@ -22,7 +22,7 @@ law is
 (or the plan's own feedback gains), null-space PD toward the plan's
 actuated joints (Theorem 2), the plan's torque as feed-forward, clipped to
 the limits; run as ``tracking.TrackingLaw`` (compiled for the plans' task
-spaces), the same object the planner's closed-loop check runs.
+spaces), the class the planner's closed-loop check runs too.
 
 Modes (ControllerState.MODE_*):
 - IDLE: no plan (or ~/stop): no commands are sent, so in lockstep sim time

@@ -6,8 +6,9 @@ at one state is a few hundred floating-point operations: the closed-form
 dynamics (``tspfl_sim.chain``), the point's kinematics, the passive joints
 eliminated (eq. 6), Jbar's damped pseudo-inverse from its 1 x 1 or 2 x 2
 Gram matrix, Theorem 2's null-space term and the feed-forward bracket of
-``tracking.py``. Compiled, it costs about a microsecond where the same law
-through Pinocchio and numpy costs tens, on the control loop's critical path.
+``tracking.py``. Compiled, a call costs a few microseconds (7.8 us with
+``TrackingLaw`` around it, against 54 us for the same law through Pinocchio
+and numpy: ``bench/bench_pfl.py``), on the control loop's critical path.
 
 ``track`` follows ``pfl.pfl_map``'s closed-form path operation for
 operation where it can, so the two agree to round-off; it answers
