@@ -232,14 +232,14 @@ def pingpong(args, logdir, tag):
 
 def start_plan(args, logdir):
     """The short plan: the tests' publisher (the planner's search cut at
-    --depth, published on /plan transient-local), kept for every window.
-    Returns (its Proc, the plan's duration in s)."""
+    --depth, published on /plan transient-local), kept for every window."""
     plan = Proc([sys.executable,
                  str(REPO / 'test' / 'helpers' / 'publish_plan.py'),
                  '--pattern', args.pattern, '--depth', str(args.depth)],
                 logdir / 'plan.log')
     try:
-        return plan, float(plan.wait_for('PUBLISHED', 300).split()[2])
+        plan.wait_for('PUBLISHED', 300)
+        return plan
     except BaseException:
         plan.stop()
         raise
@@ -393,7 +393,7 @@ def main():
         pp = pingpong(args, logdir, tag)
         print(f'  ping-pong: {pp:.0f} round trips/s', flush=True)
         return pp
-    plan, _ = start_plan(args, logdir)
+    plan = start_plan(args, logdir)
     try:
         pps, windows = [ping('0')], []
         for i in range(args.rounds):

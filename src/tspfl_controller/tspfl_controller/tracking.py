@@ -40,9 +40,7 @@ import numpy as np
 
 from tspfl_controller.pfl import CLOSED_FORM_MIN_RATIO2, pfl_map
 from tspfl_controller.task_space import PointPolar, TaskSpace, frozen_instance
-from tspfl_controller.tracking_kernel import (ANGLE, RADIUS,
-                                              STATUS_FALLBACK, STATUS_OK,
-                                              track)
+from tspfl_controller.tracking_kernel import ANGLE, RADIUS, STATUS_OK, track
 from tspfl_sim.chain import chain_params
 from tspfl_sim.dynamics import check_state
 from tspfl_sim.model import Robot
@@ -309,9 +307,19 @@ class TrackingLaw:
         self._no_K = np.zeros((p, 2 * robot.n))
 
     def __call__(self, q, dq, ref: Reference) -> TrackingOutput:
-        if not self.compiled:
-            return tracking_control(self.robot, self.task, q, dq, ref,
-                                    self.gains, clip=self.clip)
+        if self.compiled:
+            out = self._compiled(q, dq, ref)
+            if out is not None:
+                return out
+            # the reference law: the same answer where the closed form
+            # does not hold, and its errors (a point at the pivot, a
+            # non-finite reference)
+            self.deferred += 1
+        return tracking_control(self.robot, self.task, q, dq, ref,
+                                self.gains, clip=self.clip)
+
+    def _compiled(self, q, dq, ref: Reference) -> Optional[TrackingOutput]:
+        """The compiled law's answer, or None where it defers."""
         q, dq = check_state(self.robot, q, dq)
         n, p = self.robot.n, self.task.dim
         gains = self.gains
@@ -327,17 +335,11 @@ class TrackingLaw:
                 CLOSED_FORM_MIN_RATIO2, self._limits, self.clip, tau,
                 tau_unclipped, v, y, dy, err, saturated)
         except TypeError:       # not writable float64 arrays: not for it
-            status = STATUS_FALLBACK
-        if status == STATUS_OK and not math.isfinite(
+            return None
+        # (a NaN in the reference gives a non-finite torque)
+        if status != STATUS_OK or not math.isfinite(
                 sum(tau_unclipped.tolist())):
-            status = STATUS_FALLBACK        # e.g. a NaN in the reference
-        if status != STATUS_OK:
-            # the reference law: the same answer where the closed form
-            # does not hold, and its errors (a point at the pivot, a
-            # non-finite reference)
-            self.deferred += 1
-            return tracking_control(self.robot, self.task, q, dq, ref,
-                                    gains, clip=self.clip)
+            return None
         return frozen_instance(
             TrackingOutput, tau=tau, tau_unclipped=tau_unclipped, v=v, y=y,
             dy=dy, error=err, saturated=saturated, sigma_min=sigma_min,

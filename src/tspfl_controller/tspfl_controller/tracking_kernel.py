@@ -27,7 +27,6 @@ from tspfl_sim.chain import dynamics_into
 
 STATUS_OK = 0
 STATUS_FALLBACK = 1      # leave it to the reference law
-STATUS_AT_PIVOT = 2      # the point is at the pivot: polar coordinates fail
 
 ANGLE, RADIUS = 0, 1     # codes of ``coords``
 
@@ -119,8 +118,8 @@ def track(q, dq, inertia, beta, ggamma, passive, actuated, w, coords,
         Js[i] = acc_s
         Jd[i] = acc_d
     r2 = s * s + d * d
-    if not r2 > min_r2:
-        return STATUS_AT_PIVOT, 0.0
+    if not r2 > min_r2:         # at the pivot: the reference law refuses it
+        return STATUS_FALLBACK, 0.0
     r = np.sqrt(r2)
     c = d * ds - s * dd
     e = s * ds + d * dd

@@ -24,8 +24,8 @@ torque, N m, not task acceleration; eps = ``regularization``), by the
 backward Riccati recursion from S_N = Q. A_k and B_k are central
 differences of that period map, computed for all periods at once with the
 closed-form batch kernels (kernels.py, tested against Pinocchio); the
-plan's check (b) then simulates the result with Pinocchio, so a wrong gain
-shows up there as a failed check.
+plan's check (b) then simulates the result with the nodes' own law and
+physics (verify.py), so a wrong gain shows up there as a failed check.
 """
 
 from __future__ import annotations
