@@ -1,12 +1,12 @@
 """Shared fixtures of the tspfl test suite.
 
-- Every test session claims its own ROS_DOMAIN_ID (1..101, held with a lock
-  file so that parallel sessions on this machine never share one) and keeps
+- Every pytest run claims its own ROS_DOMAIN_ID (1..101, held with a lock
+  file so that parallel runs on this machine never share one) and keeps
   DDS discovery on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). Both
-  are set in os.environ for the whole session, so in-process rclpy and every
+  are set in os.environ for the whole run, so in-process rclpy and every
   child process use them.
-- ``ros_env``: the environment of a user who ran ``source setup_env.sh``, plus
-  the settings above: what node processes are started with.
+- ``ros_env``: the environment of a user who ran ``source .venv/bin/activate``,
+  plus the settings above: what node processes are started with.
 - ``launch``: starts processes (scripts, ``python -m`` modules, executables)
   in that environment and always stops them at teardown (ros_process.py).
 
@@ -35,7 +35,7 @@ _DOMAIN_MIN, _DOMAIN_MAX = 1, 101  # 0 is everyone's default; > 101 can collide 
 
 
 def _claim_domain_id() -> tuple[int, object]:
-    """A ROS domain id no other test session on this machine holds, and its lock."""
+    """A ROS domain id no other pytest run on this machine holds, and its lock."""
     requested = os.environ.get('TSPFL_TEST_ROS_DOMAIN_ID')
     _DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
     span = _DOMAIN_MAX - _DOMAIN_MIN + 1
@@ -59,7 +59,7 @@ def _claim_domain_id() -> tuple[int, object]:
 
 @pytest.fixture(scope='session', autouse=True)
 def ros_domain_id() -> int:
-    """This session's ROS_DOMAIN_ID, exported (with localhost-only discovery) to os.environ."""
+    """The ROS_DOMAIN_ID of this pytest run, exported (with localhost-only discovery) to os.environ."""
     domain, lock = _claim_domain_id()
     saved = {k: os.environ.get(k) for k in
              ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
@@ -78,10 +78,12 @@ def ros_domain_id() -> int:
     lock.close()
 
 
-def sourced_env(base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment after ``source setup_env.sh`` in bash, starting from ``base``."""
+def sourced_env(base: dict[str, str] | None = None,
+                script: Path = VENV / 'bin' / 'activate') -> dict[str, str]:
+    """The environment after ``source <script>`` in bash (default: the venv's
+    activate, the documented way in), starting from ``base``."""
     base = dict(os.environ if base is None else base)
-    script = f'source {REPO / "setup_env.sh"} >/dev/null && env -0'
+    script = f'source {script} >/dev/null && env -0'
     out = subprocess.run(['bash', '-c', script], env=base, cwd=REPO, check=True,
                          capture_output=True, timeout=30).stdout
     env = {}
@@ -94,7 +96,7 @@ def sourced_env(base: dict[str, str] | None = None) -> dict[str, str]:
 
 @pytest.fixture(scope='session')
 def ros_env(ros_domain_id, tmp_path_factory) -> dict[str, str]:
-    """Environment for node processes: setup_env.sh entered, this session's domain."""
+    """Environment for node processes: the venv activated, this run's domain."""
     env = sourced_env()
     env['ROS_DOMAIN_ID'] = str(ros_domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -9,7 +9,7 @@ Used through the ``launch`` fixture of conftest.py, e.g.::
         assert client.wait(timeout=30.0) == 0, client.output()
 
 Every process gets the test run's environment (the venv entered through
-setup_env.sh, the run's own ROS_DOMAIN_ID, localhost-only discovery), runs in
+.venv/bin/activate, the run's own ROS_DOMAIN_ID, localhost-only discovery), runs in
 its own process group, and writes stdout and stderr to a log file. Every wait
 has a timeout. Stopping sends SIGINT to the process group (what Ctrl-C in a
 terminal does), waits, then SIGKILLs whatever is left.

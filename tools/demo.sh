@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # shellcheck disable=SC1091
-source setup_env.sh
+source .venv/bin/activate
 export MPLBACKEND=Agg
 if [ "$#" -eq 0 ]; then
     echo "demo: the paper's PAAAA robot (config/paaaa.yaml; ~20-60 s of planning on 2 cores, then the swing-up); make demo ARGS='--robot pa' runs the Acrobot"

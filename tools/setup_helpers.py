@@ -9,6 +9,7 @@ Usage: python tools/setup_helpers.py COMMAND ARGS...
   record-packages VENV STAMP KEY PKG...
                                 record PKG... as built (after colcon succeeded)
   link VENV                     .pth for symlink-installed packages, executables in VENV/bin
+  activate VENV ROOT            add the tspfl environment block to VENV/bin/activate
   smoke VENV                    import every interface and package, look each up in the ament index
 
 Runs with the venv's interpreter; imports nothing from ROS at module level.
@@ -254,6 +255,104 @@ def cmd_link(venv: str) -> int:
     return 0
 
 
+# The block appended to <venv>/bin/activate (bash and zsh), between these
+# markers; rewritten in place by every setup run, so it is there once.
+ACTIVATE_BEGIN = '# >>> tspfl environment (written by tools/setup.sh, do not edit) >>>'
+ACTIVATE_END = '# <<< tspfl environment <<<'
+#: the line put first in deactivate(): it undoes the block
+DEACTIVATE_HOOK = ('    if command -v _tspfl_deactivate >/dev/null 2>&1; then '
+                   '_tspfl_deactivate; fi  # tspfl')
+
+ACTIVATE_BLOCK = r"""{begin}
+# AMENT_PREFIX_PATH: how ament_index_python (and `ros2 run`) find the
+# packages and their executables; CMAKE_PREFIX_PATH: for colcon builds
+# against the venv. rclpy itself needs nothing more (the ROS wheels set
+# LD_LIBRARY_PATH themselves). deactivate removes both again.
+TSPFL_ROOT="{root}"
+export TSPFL_ROOT
+_tspfl_prepend() {{
+    # _tspfl_prepend VAR DIR: put DIR first in the colon list VAR, once
+    local current
+    eval "current=\${{$1:-}}"
+    case ":$current:" in
+        *":$2:"*) ;;
+        *) eval "export $1=\"$2\${{current:+:\$current}}\"" ;;
+    esac
+}}
+_tspfl_prepend AMENT_PREFIX_PATH "{venv}"
+_tspfl_prepend CMAKE_PREFIX_PATH "{venv}"
+unset -f _tspfl_prepend
+# numba checks a cached compiled function against its own file only, not
+# against the files it calls into (tspfl_sim/chain.py is called by the
+# planner's kernels and the compiled tracking law): a change there would
+# leave stale machine code in the cache. So the cache lives in a directory
+# named by a hash of every source file that uses numba; older ones are
+# removed.
+_tspfl_cache="{venv}/numba_cache"
+_tspfl_key="$(grep -rl --include='*.py' 'import numba' "$TSPFL_ROOT/src" \
+    | LC_ALL=C sort | xargs cat | sha1sum | cut -c1-12)"
+export NUMBA_CACHE_DIR="$_tspfl_cache/$_tspfl_key"
+if [ -d "$_tspfl_cache" ]; then
+    find "$_tspfl_cache" -mindepth 1 -maxdepth 1 -type d \
+        ! -name "$_tspfl_key" -exec rm -rf {{}} +
+fi
+unset _tspfl_cache _tspfl_key
+_tspfl_deactivate() {{
+    local var current entry=":{venv}:"
+    for var in AMENT_PREFIX_PATH CMAKE_PREFIX_PATH; do
+        eval "current=\":\${{$var:-}}:\""
+        current="${{current//"$entry"/:}}"
+        current="${{current#:}}"
+        current="${{current%:}}"
+        if [ -n "$current" ]; then eval "export $var=\"\$current\""; else unset "$var"; fi
+    done
+    case "${{NUMBA_CACHE_DIR:-}}" in
+        "{venv}/numba_cache/"*) unset NUMBA_CACHE_DIR ;;
+    esac
+    unset TSPFL_ROOT
+    unset -f _tspfl_deactivate
+}}
+{end}
+"""
+
+
+def activate_text(original: str, venv: str, root: str) -> str:
+    """``original`` (a venv's bin/activate) with the tspfl block and hook, once."""
+    lines = original.splitlines(keepends=True)
+    out, inside = [], False
+    for line in lines:
+        stripped = line.rstrip('\n')
+        if stripped == ACTIVATE_BEGIN:
+            inside = True
+            continue
+        if stripped == ACTIVATE_END:
+            inside = False
+            continue
+        if inside or stripped == DEACTIVATE_HOOK:
+            continue
+        out.append(line)
+        if stripped.startswith('deactivate () {'):
+            out.append(DEACTIVATE_HOOK + '\n')
+    text = ''.join(out)
+    if not text.endswith('\n'):
+        text += '\n'
+    return text + ACTIVATE_BLOCK.format(begin=ACTIVATE_BEGIN, end=ACTIVATE_END,
+                                        venv=venv, root=root)
+
+
+def cmd_activate(venv: str, root: str) -> int:
+    """Make ``source VENV/bin/activate`` enter the whole tspfl environment."""
+    for value in (venv, root):
+        if any(c in value for c in '"$`\\'):
+            print(f'ERROR: cannot write {value!r} into bin/activate', file=sys.stderr)
+            return 1
+    path = Path(venv) / 'bin' / 'activate'
+    changed = _write_if_changed(path, activate_text(path.read_text(), venv, root))
+    print(f'    {path}: tspfl environment block'
+          + (' (updated)' if changed else ' (unchanged)'))
+    return 0
+
+
 def cmd_smoke(venv: str) -> int:
     import importlib
     from ament_index_python.packages import get_package_prefix
@@ -290,6 +389,7 @@ def main(argv: list[str]) -> int:
         'changed-packages': cmd_changed_packages,
         'record-packages': cmd_record_packages,
         'link': cmd_link,
+        'activate': cmd_activate,
         'smoke': cmd_smoke,
     }
     if len(argv) < 2 or argv[1] not in commands:

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # shellcheck disable=SC1091
-source setup_env.sh
+source .venv/bin/activate
 export MPLBACKEND=Agg
 set +e
 python -m pytest "$@"
