@@ -12,7 +12,7 @@ its own row). The robot is the paper's PAAAA (2 kg,
 0.2 m, 0.05 kg m^2, 2 N m); the task is the 2-DOF template
 (theta_com, r_com); the calls cycle over 64 random generic states.
 
-Target (issue 3): the law under 50 us per evaluation. Also timed, each
+Target: the law under 50 us per evaluation. Also timed, each
 beside its Pinocchio reference: the nodes' compiled RK4 step
 (tspfl_sim.chain) and tracking law (tracking.TrackingLaw).
 

@@ -2,7 +2,7 @@
 """Closed-loop benchmark: simulator + controller in lockstep over DDS, against
 a bare rclpy ping-pong measured in the same run.
 
-    source setup_env.sh
+    source .venv/bin/activate
     python bench/closed_loop_bench.py [--robot paaaa] [--duration 9] [--rounds 3]
 
 1. closed loop, in --rounds windows of --duration / --rounds s of wall
@@ -32,7 +32,7 @@ a bare rclpy ping-pong measured in the same run.
    costs without the transport, hot and on a core left idle in between.
 
 Prints a table (with the load average at the start and the end: the
-machine may be shared) and the two targets of issue 5: faster than real
+machine may be shared) and the two targets: faster than real
 time, and the closed loop at >= 70% of the ping-pong rate (judged on the
 median of the windows' ratios; each window's is printed). Every process
 is stopped at the end (SIGINT to its process group, then SIGKILL).

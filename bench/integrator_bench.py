@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Child integration in the search: cost against accuracy, on real states.
 
-    source setup_env.sh
+    source .venv/bin/activate
     python bench/integrator_bench.py [--robot PAAAA] [--depth 40]
 
 States, torques and held segments are taken from a search: every 50th child

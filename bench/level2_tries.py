@@ -1,4 +1,4 @@
-"""Goal level 2 for PAAAA (issue 4's open target): the settings tried.
+"""Goal level 2 for PAAAA (not reached yet): the settings tried.
 
     python bench/level2_tries.py [--seeds 3] [--only 'K=8,speed']
 
@@ -7,7 +7,7 @@ whirl bound |q_i| <= pi, i >= 2, on as a hard constraint along every step),
 D = 200 unless the row says otherwise, and one change; each seed runs the
 whole request (search, and the checks if the goal was met). Prints, per row
 and seed, the level reached, the depth and how the search ended. No row has
-reached level 2 (README, planner results).
+reached level 2 (docs/planner.md).
 """
 
 from __future__ import annotations

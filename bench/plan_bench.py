@@ -13,7 +13,7 @@ children simulated (with the default lazy evaluation only those Algorithm 2
 could keep, in whole batches and at least max(2 B, 256) per depth: see
 tspfl_planner.search._evaluate_depth), simulations per second and the ratio
 to the paper's ~1.9 million.
-Targets (issue 4), PAAAA at level 1: under 10 s median at the paper's N, K,
+Targets, PAAAA at level 1: under 10 s median at the paper's N, K,
 D; under 1 s with tuned settings. Timings on a shared 2-core machine vary
 (+-40 %); compare rows of the same run.
 """

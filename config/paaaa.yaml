@@ -114,8 +114,8 @@ controller:
     safety.rank_grace: 0.1        # s of sim time with rank loss before zero torque
     replan.enabled: false         # off for PAAAA: the verified plan reaches level 1 by itself in
                                   # lockstep; the re-plans the controller asks for once the chain falls
-                                  # after the plan now arrive in seconds (session 5: 5 of 5 in a 22 s
-                                  # run), but each only swings the fallen chain up again (no balancing)
+                                  # after the plan arrive in seconds, but each only swings the fallen
+                                  # chain up again (no balancing)
     replan.error_threshold: [1.0, 0.15]   # rad (and m) per task coordinate: |y_d - y| above it ...
     replan.error_duration: 0.3    # s of sim time ... for this long -> re-plan
     replan.saturation_fraction: 1.0   # share of saturated cycles within replan.window -> re-plan

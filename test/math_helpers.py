@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-#: The patterns of issue 3 (a 10-link one with non-contiguous passive joints).
+#: The patterns the math is tested on (a 10-link one with non-contiguous passive joints).
 PATTERNS = ('PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA')
 
 
@@ -64,7 +64,7 @@ def true_task_acceleration(robot, task, q, dq, ddq):
 
 def reference_law(robot, q, dq, task, v, *, null_space='none', ddq2_ref=None,
                   alpha=1.0):
-    """Theorems 1 and 2 transcribed literally from EQUATIONS.md, with
+    """Theorems 1 and 2 transcribed literally from docs/design.md, with
     np.linalg.inv / pinv and block indexing: (q2'', q1'', tau_A, Jbar).
 
     For 'min_torque' the null-space coordinates z of (11) are found by

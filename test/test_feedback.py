@@ -237,7 +237,7 @@ def test_bad_gains_in_a_plan_are_refused_by_name(change, field):
 def test_papaa_plan_passes_the_closed_loop_check_only_with_its_feedback():
     """The config's PAPAA search (seed 1): its plan reaches level 1 in the
     closed-loop check with the plan's gains, and not with PD on y alone
-    (the drift of two passive joints, README)."""
+    (the drift of two passive joints, docs/planner.md)."""
     robot = Robot.from_pattern('PAPAA', torque_limit=2.0)
     opts = SearchOptions().with_overrides(energy='com', max_time=300.0)
     verify = VerifyOptions()

@@ -23,7 +23,7 @@ from tspfl_controller.task_space import TASK_SPACES, make_task_space
 from tspfl_sim.dynamics import NonFiniteStateError, split_dynamics
 from tspfl_sim.model import Robot
 
-#: |y'' - v| <= REL * max(1, |v|) (inf-norms): issue 3's 1e-8 relative.
+#: |y'' - v| <= REL * max(1, |v|) (inf-norms): 1e-8 relative.
 REL = 1e-8
 
 

@@ -12,8 +12,8 @@ pytestmark = pytest.mark.ros
 
 # A configuration that plans and verifies in seconds on 2 cores: the paper's
 # Acrobot experiment robot class (PA, 2 N m) with the 1-DOF theta_com task.
-# The paper's 5-link robot takes tens of seconds per search and verifies on
-# a minority of seeds (bench/plan_bench.py, README).
+# The paper's 5-link robot takes longer per request and does not verify on
+# every seed (bench/plan_bench.py, docs/benchmarks.md).
 FAST_ROBOT = ['-p', 'robot.pattern:=PA', '-p', 'search.task:=theta_com',
               '-p', 'search.action_half_width:=[1.5]',
               '-p', 'search.depth_limit:=200', '-p', 'search.max_time:=120.0',

@@ -1,4 +1,4 @@
-"""The bag format, the bag writer and the recorder node (issue 6).
+"""The bag format, the bag writer and the recorder node.
 
 - Format: schema text (every nested definition), type hashes, QoS, stamps.
 - Writer, in process: a bag reads completely with rosbags using only the
@@ -213,8 +213,8 @@ def test_writer_bag_reads_with_own_schemas_and_counts_agree(tmp_path):
 
 def test_write_error_before_a_new_topic_was_saved_leaves_a_readable_bag(tmp_path):
     """A write error at the first checkpoint after a topic was added: the
-    bag is that of the checkpoint before, without the new topic (a CI run's
-    bag named it in metadata.yaml with no schema in the file)."""
+    bag is that of the checkpoint before, without the new topic (metadata.yaml
+    must not name a topic whose schema is not in the file)."""
     import errno
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
@@ -392,7 +392,7 @@ def test_write_error_stops_recording_and_nothing_else_breaks(launch, tmp_path):
     # file before the limit does, so the bag holds /joint_states. With the
     # default 1 s, the first checkpoint after the topic appeared could carry
     # a whole second of the 1 kHz burst (~300 kB) and fail, leaving a
-    # readable bag without the topic (a fresh-clone CI run, session 4).
+    # readable bag without the topic.
     argv = ['prlimit', f'--fsize={100_000}', RECORD, '-o', bag, '--ros-args',
             '-p', 'log_checkpoints:=true', '-p', 'compression:=none',
             '-p', 'flush_period:=0.05']

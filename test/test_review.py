@@ -1,5 +1,4 @@
-"""A real closed-loop run recorded end to end, and the review command on it
-(issue 6).
+"""A real closed-loop run recorded end to end, and the review command on it.
 
 The module fixture runs the bringup once (simulator, planner, controller
 and the recorder as separate processes; PA, /joint_states at 1 kHz of sim

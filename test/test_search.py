@@ -187,7 +187,7 @@ def test_torques_within_margin_and_zero_on_passive(pattern):
 
 
 def test_fixed_grid_from_rest_cannot_move():
-    """CALIBRATION.md: from exact rest, a fixed grid leaves almost nothing
+    """From exact rest, a fixed grid leaves almost nothing
     within the torque limit, and what passes barely moves the chain."""
     robot = Robot.from_pattern('PAAAA')
     z = np.zeros(robot.n)

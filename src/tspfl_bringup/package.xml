@@ -21,15 +21,15 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- the recorder (issue 6): the types it records, and its MCAP writer;
-       mcap and mcap-ros2-support come from pip (README) -->
+  <!-- the recorder: the types it records, and its MCAP writer;
+       mcap and mcap-ros2-support come from pip (docs/getting_started.md) -->
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- the review command (issue 6): figures and the GIF -->
+  <!-- the review command: figures and the GIF -->
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>
 

@@ -5,8 +5,9 @@
 Answers a valid request with msg_samples.make_response(request); a request
 whose start_position holds NaN or inf gets success=false,
 ERROR_INVALID_REQUEST and a message naming the field. Prints 'READY' once
-serving and 'SERVED <seed> <error_code>' per request. The real planner node
-comes with the planner issue.
+serving and 'SERVED <seed> <error_code>' per request. It tests the
+interfaces over DDS apart from the planner (test_planner_node.py tests
+the real one).
 """
 
 import argparse

@@ -1,6 +1,7 @@
 """What a rosbag2 (Jazzy) MCAP bag holds, as plain data (no rclpy).
 
-Everything here follows ``../shared/ROSBAG2_MCAP.md`` (sections in brackets):
+Everything here follows docs/design.md, "The bag format" (its numbered
+points in brackets):
 
 - :func:`message_definition`: the ``ros2msg`` schema text of a type, the
   root ``.msg`` file verbatim, then every nested type once, depth-first,
@@ -69,7 +70,7 @@ def _share_dirs(pkg: str) -> List[Path]:
     except PackageNotFoundError:
         raise DefinitionError(
             f'package {pkg!r} not found in the ament index (is '
-            f'AMENT_PREFIX_PATH set? source setup_env.sh)') from None
+            f'AMENT_PREFIX_PATH set? source .venv/bin/activate)') from None
 
 
 def msg_file(type_name: str, suffix: str = '.msg') -> Path:

@@ -28,7 +28,7 @@ from pathlib import Path
 import yaml
 
 from tspfl_bringup.processes import Child, find_executable, stop_all
-from tspfl_bringup import recording      # issue 6: the bag of every run
+from tspfl_bringup import recording      # the bag of every run
 from tspfl_bringup.summary import format_summary
 
 NODES = (('sim', 'tspfl_sim', 'sim_node'),
@@ -109,7 +109,7 @@ def parse_args(argv):
                     help='s of wall time for the whole run')
     ap.add_argument('--startup-timeout', type=float, default=180.0,
                     help='s of wall time for the nodes to come up')
-    recording.add_recording_arguments(ap)    # --bag DIR, --no-bag (issue 6)
+    recording.add_recording_arguments(ap)    # --bag DIR, --no-bag
     return ap.parse_args(argv)
 
 
@@ -148,12 +148,12 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, _raise_interrupt)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     children = []
-    rec = None     # issue 6: the recorder, started first and stopped last
+    rec = None     # the recorder, started first and stopped last
     run = None
     code = 1
     summary = None
     try:
-        rec = recording.begin(args, config.stem, log_dir)    # issue 6
+        rec = recording.begin(args, config.stem, log_dir)
         for name, package, exe in NODES:
             argv_ = [find_executable(package, exe), '--ros-args',
                      '--params-file', str(config)]
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
         killed = stop_all(list(reversed(children)))
         if killed:
             print(f'tspfl_bringup: had to SIGKILL {killed}', flush=True)
-        recording.end(rec)     # issue 6: after the nodes: their last messages
+        recording.end(rec)     # after the nodes: their last messages
         if run is not None:
             if summary is None:
                 summary = run.summary()      # what was recorded so far

@@ -48,7 +48,7 @@ def find_executable(package: str, name: str) -> str:
     if found is None:
         raise FileNotFoundError(
             f'{package} {name}: not found in the ament index (is '
-            f'AMENT_PREFIX_PATH set? source setup_env.sh) nor on PATH')
+            f'AMENT_PREFIX_PATH set? source .venv/bin/activate) nor on PATH')
     return found
 
 

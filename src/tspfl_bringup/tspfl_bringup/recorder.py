@@ -7,7 +7,7 @@ Subscribes to the suite's topics (:data:`SUITE_TOPICS`) and to the topics
 of the ``topics`` parameter, takes the messages serialized (``raw=True``:
 the CDR bytes as they came over DDS, never deserialized), and writes them
 with :class:`tspfl_bringup.bag_writer.BagWriter` as ``DIR/metadata.yaml`` +
-``DIR/<basename>_0.mcap`` (``../shared/ROSBAG2_MCAP.md``).
+``DIR/<basename>_0.mcap`` (docs/design.md, "The bag format").
 
 - log_time: the DDS receive time of the message (``received_timestamp`` of
   its message info, system clock, ns since the epoch), kept non-decreasing

@@ -54,7 +54,7 @@ def recorder_executable() -> str:
     found = shutil.which('tspfl_record')
     if found is None:
         raise FileNotFoundError('tspfl_record: not in the ament index nor on '
-                                'PATH (source setup_env.sh)')
+                                'PATH (source .venv/bin/activate)')
     return found
 
 

@@ -9,7 +9,7 @@ Typical use::
     sol = task_space_pfl(robot, q, dq, task, v, null_space='min_torque')
     sol.tau            # (n,) joint torques, exactly 0 on passive joints
 
-Derivation (EQUATIONS.md; P = passive, index 1; A = actuated, index 2):
+Derivation (docs/design.md; P = passive, index 1; A = actuated, index 2):
 
     M11 q1'' + M12 q2'' + h1 + phi1 = 0                         (1)
     M21 q1'' + M22 q2'' + h2 + phi2 = tau                       (2)

@@ -1,6 +1,6 @@
 """When the controller re-plans, and when it stops trusting its law (no rclpy).
 
-Plans ride the torque limits and the chain is chaotic (CALIBRATION.md), so
+Plans ride the torque limits and the chain is chaotic (docs/design.md), so
 tracking can be lost for good; the controller then asks the planner for a
 new plan from the actual state. :class:`ReplanMonitor` decides when, from
 the tracking error and the recent share of saturated control cycles. A

@@ -123,7 +123,7 @@ class PointPolar(TaskSpace):
         angle''  drift = (d s''0 - s d''0) / r^2 - 2 c e / r^4
         radius'' drift = (s s''0 + d d''0 + s'^2 + d'^2) / r - e^2 / r^3
     J_radius vanishes wherever r is maximal (every straight pose): the rank
-    condition (5) fails there (CALIBRATION.md).
+    condition (5) fails there (docs/design.md, "What the system is like").
     """
 
     def __init__(self, point: str = 'com', coords=('angle', 'radius')):

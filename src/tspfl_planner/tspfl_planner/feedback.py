@@ -3,8 +3,8 @@
 Tracking a plan with PD on y alone leaves the system's other 2n - p state
 dimensions without feedback (the passive joints above all: PAPAA has two
 and a one-dimensional null space, PAPAP three and none), and in this
-chaotic system they drift off the plan within a second or two (README,
-"Why PAPAA loses tracking"). So the planner also designs, for each plan,
+chaotic system they drift off the plan within a second or two
+(docs/planner.md, "The plan's own feedback"). So the planner also designs, for each plan,
 the task acceleration's feedback on the whole state:
 
     v = y_d'' - K_k [q - q_d; q' - q_d']       (k: the control period)

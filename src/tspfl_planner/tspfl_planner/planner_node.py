@@ -57,7 +57,8 @@ SEARCH_DESCRIPTIONS = {
     'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
            "(Theorem 1, the paper's)",
     'action_grid': "'least_torque' (grid centred per node on its least-torque"
-                   " action) or 'fixed' (the paper's)",
+                   " action), 'feasible' (that grid stretched per node to the "
+                   "torque-feasible extent) or 'fixed' (the paper's)",
     'action_half_width': 'rad/s^2 and m/s^2 per task coordinate: half width '
                          'of the action grid',
     'damping': 'lambda of the damped pseudo-inverse near rank loss',
@@ -65,8 +66,9 @@ SEARCH_DESCRIPTIONS = {
                      'in [0, 1)',
     'pruning_alpha': 'alpha of Algorithm 2, in (0, 1]',
     'energy_weight': 'metric weight of |E - E_goal| / E_goal',
-    'energy': "E in the metric: 'total' (the paper's) or 'com' (the energy "
-              "of the COM's motion alone: whirling links do not count)",
+    'energy': "E in the metric: 'total' (the paper's), 'com' (the energy "
+              "of the COM's motion alone: whirling links do not count) or "
+              "'both' (their mean)",
     'posture_weight': 'metric weight of the base-weighted |q_i| / pi, i >= 2',
     'whirl_limit': 'forbid |q_i| > pi (i >= 2) along every step',
     'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '

@@ -1,6 +1,6 @@
 """Pruned tree search in task space: Algorithm 1 with Algorithm 2 pruning.
 
-Shkolnik & Tedrake, Section V; restated in ../shared/EQUATIONS.md. Each node
+Shkolnik & Tedrake, Section V; restated in docs/design.md. Each node
 is a full state (q, q'); each action a task acceleration v from a grid of N
 values per task coordinate; the task-space PFL law (Theorem 1 or 2) turns v
 into a torque, which is checked against the limits and held for dT while the
@@ -13,7 +13,7 @@ unwound angles).
 
 Two families of options (see :class:`SearchOptions`):
 - paper-literal: ``action_grid='fixed'``, ``law='min_norm'``, no margin;
-- what makes it work (CALIBRATION.md): ``action_grid='least_torque'`` (the
+- what makes it work (docs/planner.md): ``action_grid='least_torque'`` (the
   grid is centred per node on its action of least torque), ``law='min_torque'``
   (Theorem 2 with the null-space term minimising |tau|), a damped
   pseudo-inverse near rank loss, and a torque margin that leaves the
@@ -245,8 +245,8 @@ def metric(p: kernels.ChainParams, opts: SearchOptions, q, dq, com, dcom,
     of each joint's distance from the straight pose (on unwound angles),
     joints nearer the base weighted more; the base is charged only for
     winding past upright. With ``goal_weight`` > 0, near the goal energy the
-    COM angle and the r_com shortfall count too (CALIBRATION.md: energy
-    alone pumps, but does not aim).
+    COM angle and the r_com shortfall count too (energy alone pumps, but
+    does not aim: docs/planner.md).
     """
     n = p.n
     total = kernels.energy_batch(p, q, dq)

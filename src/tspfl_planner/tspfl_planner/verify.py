@@ -1,7 +1,7 @@
 """Checks of a plan at a fine step: against Pinocchio, and in closed loop.
 
-The system is chaotic (CALIBRATION.md: plan and replay separate about x2 per
-0.15 s), so a whole-plan open-loop replay proves nothing. Two checks instead:
+The system is chaotic (docs/design.md: plan and replay separate about x2
+per 0.15 s), so a whole-plan open-loop replay proves nothing. Two checks instead:
 
 (a) segments: from the plan's state at each knot, Pinocchio RK4 at
     ``fine_step`` with the plan's held torque reproduces the next knot

@@ -24,9 +24,10 @@ is the COM for w = gamma / m_total and the tip for w = l.
 
 numba caches each compiled function on disk, checked against its own file
 only: after changing this file, functions of other files that call into it
-keep their stale machine code. ``setup_env.sh`` names the cache directory
-by a hash of every numba source for that reason; outside it, delete the
-``*.nbi``/``*.nbc`` files in the packages' ``__pycache__`` after a change.
+keep their stale machine code. The venv's activate script (as ``make
+setup`` writes it) names the cache directory by a hash of every numba
+source for that reason; outside it, delete the ``*.nbi``/``*.nbc`` files in
+the packages' ``__pycache__`` after a change.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
     M(q) q'' + h(q, q') + phi(q) = tau,      tau[passive] = 0
 
 split by actuation into the passive rows (eq. 1) and the actuated rows
-(eq. 2) of EQUATIONS.md, for any pattern of passive joints.
+(eq. 2) of the paper (docs/design.md), for any pattern of passive joints.
 """
 
 from __future__ import annotations

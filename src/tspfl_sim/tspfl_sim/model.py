@@ -4,7 +4,7 @@ One model is shared by the simulator, the controller and the planner. A robot
 is described by a :class:`RobotSpec` (joint pattern and link parameters) and
 built as a Pinocchio model by :class:`Robot`.
 
-Conventions (``../shared/EQUATIONS.md``):
+Conventions (docs/design.md, "Model"):
 - joint angles are relative: ``q[0]`` is link 1's angle from hanging straight
   down, ``q[i]`` (i >= 1) is link i+1 relative to link i; ``q = 0`` hangs at
   rest, ``q = (pi, 0, ..., 0)`` is upright and straight;
