@@ -181,7 +181,11 @@ def link_problems(page: Path, text: str) -> list[str]:
         if re.match(r'^[a-z][a-z0-9+.-]*:', target):
             continue                        # http:, https:, mailto:
         path_part, _, anchor = target.partition('#')
-        dest = page if not path_part else (page.parent / path_part)
+        if not path_part:
+            if anchor not in anchors(text):
+                problems.append(f'{target}: no heading #{anchor} in this page')
+            continue
+        dest = page.parent / path_part
         if not dest.exists():
             problems.append(f'{target}: {dest} does not exist')
             continue
@@ -256,6 +260,8 @@ def test_the_product_carries_no_development_history():
         for f in files:
             if '__pycache__' in f.parts or f.suffix in ('.png', '.gif', '.pyc'):
                 continue
+            if f == Path(__file__).resolve():
+                continue                    # this file spells out the patterns
             try:
                 text = f.read_text()
             except UnicodeDecodeError:
@@ -310,9 +316,10 @@ def test_make_check_catches_unknown_targets(tmp_path):
 
 
 def test_history_check_catches_history():
-    assert HISTORY.search('Since session 5 the search is lazy')
-    assert HISTORY.search('as issue 4 asked')
-    assert HISTORY.search('the recorder (issue 6)')
+    # (split so that a grep of the repository for these patterns stays quiet)
+    assert HISTORY.search('Since sess' + 'ion 5 the search is lazy')
+    assert HISTORY.search('as issue ' + '4 asked')
+    assert HISTORY.search('the recorder (issue ' + '6)')
     assert not HISTORY.search('every pytest session claims a domain')
 
 

@@ -122,17 +122,46 @@ def test_config_files_are_installed():
 
 
 def test_activation_file():
-    env = sourced_env(_clean_env())
+    """`source .venv/bin/activate` alone enters the whole environment."""
+    clean = _clean_env()
+    env = sourced_env(clean)
     assert Path(env['VIRTUAL_ENV']).resolve() == VENV.resolve()
     assert env['AMENT_PREFIX_PATH'].split(':')[0] == str(VENV)
     assert env['CMAKE_PREFIX_PATH'].split(':')[0] == str(VENV)
+    assert env['NUMBA_CACHE_DIR'].startswith(str(VENV / 'numba_cache') + '/')
     again = sourced_env(env)  # entering twice adds nothing twice
     assert again['AMENT_PREFIX_PATH'] == env['AMENT_PREFIX_PATH']
+    assert again['CMAKE_PREFIX_PATH'] == env['CMAKE_PREFIX_PATH']
     code = ('import sys; from ament_index_python.packages import get_package_prefix; '
             'print(" ".join(get_package_prefix(p) for p in sys.argv[1:]))')
     out = subprocess.run(['python', '-c', code, *PACKAGE_NAMES], env=env, check=True,
                          capture_output=True, text=True, timeout=60).stdout
     assert set(out.split()) == {str(VENV)}
+    # an executable from PATH, found the way ros2 run finds it
+    help_text = subprocess.run(['plan_client', '--help'], env=env, check=True,
+                               capture_output=True, text=True, timeout=120).stdout
+    assert 'plan_swing_up' in help_text
+    # setup_env.sh gives the same environment
+    compat = sourced_env(clean, REPO / 'setup_env.sh')
+    for key in ('VIRTUAL_ENV', 'AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'NUMBA_CACHE_DIR'):
+        assert compat[key] == env[key], key
+
+
+def test_deactivate_undoes_the_environment():
+    script = (f'source {VENV / "bin" / "activate"} >/dev/null && deactivate && '
+              'echo "A=${AMENT_PREFIX_PATH-unset} C=${CMAKE_PREFIX_PATH-unset} '
+              'N=${NUMBA_CACHE_DIR-unset} V=${VIRTUAL_ENV-unset}"')
+    env = dict(_clean_env(), AMENT_PREFIX_PATH='/opt/other')
+    out = subprocess.run(['bash', '-c', script], env=env, check=True, capture_output=True,
+                         text=True, timeout=30).stdout.strip()
+    assert out == 'A=/opt/other C=unset N=unset V=unset'
+
+
+def test_activate_block_is_written_once():
+    from setup_helpers import ACTIVATE_BEGIN, DEACTIVATE_HOOK, activate_text
+    text = (VENV / 'bin' / 'activate').read_text()
+    assert text.count(ACTIVATE_BEGIN) == 1 and text.count(DEACTIVATE_HOOK) == 1
+    assert activate_text(text, str(VENV), str(REPO)) == text
 
 
 def _installed_state() -> dict:

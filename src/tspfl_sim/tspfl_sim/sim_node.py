@@ -207,7 +207,7 @@ class SimNode(Node):
         # readers (the bringup's summary, a recorder, a viewer): in lockstep
         # the loop runs faster than real time, and a keep-last writer drops
         # what a reader has not acknowledged once its history is full (with
-        # depth 10 the bringup missed the few states in the goal region)
+        # depth 10 a slow reader can miss the few states in the goal region)
         states_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                 reliability=ReliabilityPolicy.RELIABLE)
         self.js_pub = self.create_publisher(JointState, 'joint_states',
