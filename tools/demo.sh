@@ -9,6 +9,6 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source .venv/bin/activate
 export MPLBACKEND=Agg
 if [ "$#" -eq 0 ]; then
-    echo "demo: the paper's PAAAA robot (config/paaaa.yaml; ~20-60 s of planning on 2 cores, then the swing-up); make demo ARGS='--robot pa' runs the Acrobot"
+    echo "demo: the paper's PAAAA robot (config/paaaa.yaml; about 5 s of planning on 2 quiet cores, then the swing-up); make demo ARGS='--robot pa' runs the Acrobot"
 fi
 exec tspfl_bringup "$@"
