@@ -22,7 +22,7 @@
     robot.urdf_file: ""           # a URDF planar chain instead of the above ("" = use them)
 
 # The planner's settings (search.* above all) are tuned by the planner's
-# maintainers; their meaning: src/tspfl_planner/tspfl_planner/planner_node.py.
+# maintainers; every parameter, with units and defaults: docs/parameters.md.
 # verify.control_period and verify.gains.* should equal the controller's
 # control_period and gains.*: the plan's closed-loop check runs the same law, and the
 # plan's feedback gains are designed for that law at that period (the controller warns
