@@ -2,8 +2,9 @@
 
 For README.md and every docs/*.md:
 
-- every command in a shell code block that names a tspfl executable
-  names one that exists: a ``console_scripts`` entry of some
+- every command in a shell code block (or an inline code span that reads
+  as one) that names a tspfl executable names one that exists: a
+  ``console_scripts`` entry of some
   src/*/setup.py (and with ``ros2 run PKG EXE``, one of PKG's);
   ``python -m MODULE`` names a module of src/, ``python PATH`` a file;
 - every relative link and image resolves, and a ``#anchor`` into a
@@ -139,37 +140,51 @@ def anchors(text: str) -> set[str]:
 
 # -- the checks, as functions of a page ---------------------------------------
 
+def command_snippets(text: str) -> list[list[str]]:
+    """The commands of every shell code block, and the inline code spans
+    that read as a command (``ros2 run ...``, or an executable-like word
+    followed by arguments: a lone word may be a package name)."""
+    found = []
+    for lang, body in code_blocks(text):
+        if lang in SHELL_LANGS:
+            found += commands(body)
+    for span in inline_code(text):
+        for words in commands(span):
+            if words[:2] == ['ros2', 'run'] or (len(words) >= 2 and EXECUTABLE_LIKE.match(words[0])):
+                found.append(words)
+    return found
+
+
 def executable_problems(text: str, scripts: dict[str, set[str]],
                         modules: set[str], repo: Path = REPO) -> list[str]:
     every = set().union(*scripts.values()) if scripts else set()
     problems = []
-    for lang, body in code_blocks(text):
-        if lang not in SHELL_LANGS:
+    for words in command_snippets(text):
+        while words and re.match(r'^[A-Z_][A-Z0-9_]*=', words[0]):
+            words = words[1:]              # VAR=value command ...
+        if not words:
             continue
-        for words in commands(body):
-            while words and re.match(r'^[A-Z_][A-Z0-9_]*=', words[0]):
-                words = words[1:]              # VAR=value command ...
-            if not words:
-                continue
-            if words[:2] == ['ros2', 'run'] and len(words) >= 4:
-                package, exe = words[2], words[3]
-                if exe not in scripts.get(package, set()):
-                    problems.append(f'ros2 run {package} {exe}: {package} declares no '
-                                    f'executable {exe!r} (it has: '
-                                    f'{sorted(scripts.get(package, []))})')
-                continue
-            if words[0] in ('python', 'python3') and len(words) >= 2:
-                if words[1] == '-m' and len(words) >= 3:
-                    module = words[2]
-                    if module.startswith('tspfl') and module not in modules:
-                        problems.append(f'python -m {module}: no such module in src/')
-                elif not words[1].startswith('-') and words[1].endswith('.py'):
-                    if not (repo / words[1]).is_file():
-                        problems.append(f'python {words[1]}: no such file')
-                continue
-            if EXECUTABLE_LIKE.match(words[0]) and words[0] not in every:
-                problems.append(f'{words[0]}: not an executable of any package '
-                                f'(declared: {sorted(every)})')
+        if words[:2] == ['ros2', 'run'] and len(words) >= 4:
+            package, exe = words[2], words[3]
+            if package.startswith('<') or exe.startswith('<'):
+                continue                # a placeholder: ros2 run <pkg> <executable>
+            if exe not in scripts.get(package, set()):
+                problems.append(f'ros2 run {package} {exe}: {package} declares no '
+                                f'executable {exe!r} (it has: '
+                                f'{sorted(scripts.get(package, []))})')
+            continue
+        if words[0] in ('python', 'python3') and len(words) >= 2:
+            if words[1] == '-m' and len(words) >= 3:
+                module = words[2]
+                if module.startswith('tspfl') and module not in modules:
+                    problems.append(f'python -m {module}: no such module in src/')
+            elif not words[1].startswith('-') and words[1].endswith('.py'):
+                if not (repo / words[1]).is_file():
+                    problems.append(f'python {words[1]}: no such file')
+            continue
+        if EXECUTABLE_LIKE.match(words[0]) and words[0] not in every:
+            problems.append(f'{words[0]}: not an executable of any package '
+                            f'(declared: {sorted(every)})')
     return problems
 
 
@@ -283,9 +298,11 @@ def test_executable_check_catches_unknown_names(declared):
             'python bench/no_such_bench.py\n'
             'sim_node --ros-args \\\n    --params-file config/pa.yaml && plan_client --seed 1\n'
             '```\n'
-            '```text\nnot_a_node   # output blocks are not commands\n```\n')
+            '```text\nnot_a_node   # output blocks are not commands\n```\n'
+            'Inline: `ros2 run tspfl_planner plan_node` and `tspfl_recrod -o x`; '
+            '`tspfl_msgs` is a package, `sim_node --ros-args` fine.\n')
     problems = executable_problems(text, scripts, modules)
-    assert len(problems) == 4, problems
+    assert len(problems) == 6, problems
     assert any('tspfl_reveiw' in p for p in problems)
     assert any('ros2 run tspfl_sim planner_node' in p for p in problems)
 
