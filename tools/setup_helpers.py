@@ -297,6 +297,9 @@ if [ -d "$_tspfl_cache" ]; then
         ! -name "$_tspfl_key" -exec rm -rf {{}} +
 fi
 unset _tspfl_cache _tspfl_key
+# compiled CasADi interval functions of the trajectory optimization
+# (tspfl_planner.shooting): built once per robot, keyed by their sources
+export TSPFL_CACHE_DIR="{venv}/tspfl_cache"
 _tspfl_deactivate() {{
     local var current entry=":{venv}:"
     for var in AMENT_PREFIX_PATH CMAKE_PREFIX_PATH; do
@@ -308,6 +311,9 @@ _tspfl_deactivate() {{
     done
     case "${{NUMBA_CACHE_DIR:-}}" in
         "{venv}/numba_cache/"*) unset NUMBA_CACHE_DIR ;;
+    esac
+    case "${{TSPFL_CACHE_DIR:-}}" in
+        "{venv}/tspfl_cache") unset TSPFL_CACHE_DIR ;;
     esac
     unset TSPFL_ROOT
     unset -f _tspfl_deactivate

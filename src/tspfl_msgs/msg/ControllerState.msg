@@ -9,7 +9,8 @@
 uint8 MODE_IDLE=0                 # no plan to track: commands zero torque
 uint8 MODE_TRACKING=1             # tracking the current plan
 uint8 MODE_HOLDING=2              # the plan has ended: holding its last target
-uint8 MODE_SAFE_ZERO=3            # zero torque for safety (stale joint states, rank-degenerate Jbar, non-finite state): see status
+uint8 MODE_SAFE_ZERO=3            # zero torque for safety (stale joint states, rank-degenerate Jbar, non-finite state, the chain left the hold's region): see status
+uint8 MODE_BALANCING=4            # the plan has ended at the upright: balancing there with the plan's hold gain
 
 std_msgs/Header header            # [-] stamp: stamp of the joint state this cycle used (sim time under use_sim_time)
 uint8 mode                        # [-] one of MODE_*

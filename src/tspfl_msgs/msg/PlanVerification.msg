@@ -13,3 +13,5 @@ float64 max_torque_ratio           # [1] largest |tau_i| / tau_limit_i over the 
 bool closed_loop_ok                # [-] (b) passed: the closed-loop run reached the requested goal level
 int32 closed_loop_goal_level       # [-] SwingUpPlan.GOAL_LEVEL_* the closed-loop run reached
 string message                     # [-] what failed, if anything; empty when both checks passed
+float64 hold_duration              # [s] how long (b) balanced the chain after a GOAL_LEVEL_BALANCED plan (0 for other plans)
+float64 final_deviation            # [rad] (b) at its end: largest |theta_i - pi| over the absolute link angles (wrapped)
