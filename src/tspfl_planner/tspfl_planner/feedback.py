@@ -109,12 +109,12 @@ def stack_references(refs) -> dict:
             for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
 
 
-def lqr_gains(A, B, Q, R) -> np.ndarray:
+def lqr_gains(A, B, Q, R, terminal=None) -> np.ndarray:
     """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
     B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
-    terminal cost x' Q x (A (k, s, s), B (k, s, m), R (k, m, m)), by the
-    backward Riccati recursion."""
-    S = Q.copy()
+    terminal cost x' terminal x (default Q; A (k, s, s), B (k, s, m),
+    R (k, m, m)), by the backward Riccati recursion."""
+    S = Q.copy() if terminal is None else np.array(terminal, dtype=float)
     K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
     for k in range(A.shape[0] - 1, -1, -1):
         Ak, Bk = A[k], B[k]
