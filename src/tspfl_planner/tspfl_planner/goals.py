@@ -8,6 +8,11 @@ Level 2 (no whirl): level 1, and along the whole path every relative joint
     +-2 pi: no link has whirled a full turn.
 Level 3 (straight and slow): level 2, and now |q_i| < ``straight_tolerance``
     for i >= 2 and every |q_i'| < ``speed_tolerance``.
+Level 4 (balanced): level 3, and at the upright straight equilibrium at
+    rest: every absolute link angle within ``balance_angle_tolerance`` of
+    pi (mod 2 pi) and every absolute rate below ``balance_rate_tolerance``.
+    The search does not aim at it; the refinement (refine.py) does, and
+    the controller holds the chain there.
 """
 
 from __future__ import annotations
@@ -20,8 +25,9 @@ import numpy as np
 from tspfl_controller.task_space import wrap_angle as wrap  # noqa: F401
 
 LEVEL_NONE, LEVEL_COM_UPRIGHT, LEVEL_NO_WHIRL, LEVEL_STRAIGHT = 0, 1, 2, 3
+LEVEL_BALANCED = 4
 LEVEL_NAMES = {0: 'none', 1: 'com upright', 2: 'no whirl',
-               3: 'straight and slow'}
+               3: 'straight and slow', 4: 'balanced'}
 
 
 @dataclass(frozen=True)
@@ -31,12 +37,16 @@ class GoalSpec:
     radius_fraction: float = 0.8     # of the straight chain's r_com
     straight_tolerance: float = 0.3  # rad, |q_i| for i >= 2 (level 3)
     speed_tolerance: float = 1.0     # rad/s, every |q_i'| (level 3)
+    balance_angle_tolerance: float = 0.01  # rad, |theta_i - pi| (level 4)
+    balance_rate_tolerance: float = 0.05   # rad/s, |theta_i'| (level 4)
 
     def validate(self):
-        if self.level not in (1, 2, 3):
-            raise ValueError(f'goal_level: must be 1, 2 or 3, got {self.level}')
+        if self.level not in (1, 2, 3, 4):
+            raise ValueError(f'goal_level: must be 1, 2, 3 or 4, got '
+                             f'{self.level}')
         for name in ('theta_tolerance', 'radius_fraction',
-                     'straight_tolerance', 'speed_tolerance'):
+                     'straight_tolerance', 'speed_tolerance',
+                     'balance_angle_tolerance', 'balance_rate_tolerance'):
             x = getattr(self, name)
             if not (np.isfinite(x) and x > 0):
                 raise ValueError(f'{name}: must be positive, got {x}')
@@ -63,4 +73,16 @@ def goal_levels(goal: GoalSpec, theta_com, r_com, r_straight, q, dq, winding):
     level3 = (level2
               & np.all(np.abs(q[:, 1:]) < goal.straight_tolerance, axis=1)
               & np.all(np.abs(dq) < goal.speed_tolerance, axis=1))
-    return level1.astype(int) + level2 + level3
+    theta = np.cumsum(q, axis=1)
+    level4 = (level3
+              & np.all(np.abs(wrap(theta - np.pi))
+                       < goal.balance_angle_tolerance, axis=1)
+              & np.all(np.abs(np.cumsum(dq, axis=1))
+                       < goal.balance_rate_tolerance, axis=1))
+    return level1.astype(int) + level2 + level3 + level4
+
+
+def upright_deviation(q) -> float:
+    """Largest |theta_i - pi| (wrapped) over the absolute link angles of
+    one state (rad)."""
+    return float(np.max(np.abs(wrap(np.cumsum(q) - np.pi))))

@@ -13,7 +13,7 @@ differs where the torque is held or the pseudo-inverse damped).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -39,6 +39,11 @@ class Plan:
     knots: np.ndarray               # (D+1,) indices of the knots in it
     result: SearchResult
     verification: dict = field(default_factory=dict)
+    #: what trajectory.feedback_gains act on: 'task_acceleration' (v, the
+    #: search's plans) or 'joint_torque' (plans refined to the upright)
+    feedback_kind: str = 'task_acceleration'
+    hold: Optional[object] = None        # balanced.Hold after the plan
+    refinement: Optional[object] = None  # refine.RefineResult it came from
 
     @property
     def duration(self) -> float:

@@ -12,6 +12,8 @@ import numpy as np
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.balanced import BalanceOptions, attempt_balanced
+from tspfl_planner.goals import LEVEL_BALANCED
 from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
 from tspfl_planner.search import SearchOptions, search
@@ -66,7 +68,8 @@ class PlanOutcome:
     plan: Optional[Plan]
     level: int                         # goal level the plan reached
     segments: Optional[SegmentReport] = None
-    closed_loop: Optional[ClosedLoopReport] = None
+    closed_loop: Optional[object] = None   # ClosedLoopReport, or a
+    #                      balanced.BalanceReport for goal level 4
     planning_time: float = 0.0         # s, search plus verification
     seed: int = 0                      # the seed of the returned plan
 
@@ -89,7 +92,9 @@ def validate_start(robot: Robot, q0, dq0):
 def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   verify: VerifyOptions = VerifyOptions(),
                   params: Optional[kernels.ChainParams] = None,
-                  should_stop=None, attempts: int = 1) -> PlanOutcome:
+                  should_stop=None, attempts: int = 1,
+                  balance: BalanceOptions = BalanceOptions(),
+                  log=None) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
@@ -99,11 +104,19 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     next seed while ``opts.max_time`` (the budget of all attempts together)
     lasts; each attempt is a function of its seed (how many attempts fit
     in the budget depends on the machine).
+
+    Goal level 4 (balanced) runs balanced.attempt_balanced instead: the
+    search to level 1 as a warm start, the refinement to the upright at
+    rest (``balance``), the segment check and check (b) with the hold.
+    ``log`` gets one-line notes (e.g. a first compile of the refinement's
+    functions).
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
     opts.validate()
     verify.validate()
+    if opts.goal.level >= LEVEL_BALANCED:
+        balance.validate()
     if attempts < 1:
         raise ValueError(f'attempts: must be >= 1, got {attempts}')
     outcome, used = None, seed
@@ -112,8 +125,13 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
         if k > 0 and (left <= 0.0 or (should_stop and should_stop())):
             break
         used = seed + k
-        outcome = _attempt(robot, q0, dq0, opts.with_overrides(
-            max_time=max(left, 1e-3)), used, verify, params, should_stop)
+        sub = opts.with_overrides(max_time=max(left, 1e-3))
+        if opts.goal.level >= LEVEL_BALANCED:
+            outcome = _attempt_balanced(robot, q0, dq0, sub, used, verify,
+                                        balance, params, should_stop, log)
+        else:
+            outcome = _attempt(robot, q0, dq0, sub, used, verify, params,
+                               should_stop)
         if outcome.success:
             break
     outcome.planning_time = time.perf_counter() - t0
@@ -165,6 +183,26 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
                 f'{found}; segments verified; closed loop reached '
                 f'level {cl.level} at t = {cl.time_reached:.2f} s',
                 segments=seg, closed_loop=cl)
+
+
+_BALANCED_CODES = {'ok': ERROR_NONE, 'refine_failed': ERROR_NO_PLAN,
+                   'segments': ERROR_VERIFICATION_FAILED,
+                   'feedback': ERROR_CLOSED_LOOP_FAILED,
+                   'closed_loop': ERROR_CLOSED_LOOP_FAILED}
+
+
+def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
+                      should_stop, log):
+    t0 = time.perf_counter()
+    a = attempt_balanced(robot, q0, dq0, opts, seed, verify, balance,
+                         params=params, should_stop=should_stop, log=log)
+    code = _BALANCED_CODES[a.code]
+    if a.code == 'refine_failed' and \
+            time.perf_counter() - t0 >= opts.max_time:
+        code = ERROR_TIMEOUT
+    return PlanOutcome(a.code == 'ok', code, a.message, a.plan, a.level,
+                       segments=a.segments, closed_loop=a.closed_loop,
+                       planning_time=time.perf_counter() - t0)
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,

@@ -195,6 +195,7 @@ class ShootingResult:
     t: np.ndarray                # (N+1,) knot times
     x: np.ndarray                # (N+1, 2n) knot states
     u: np.ndarray                # (N, l) actuated torques per interval
+    substeps: int                # RK4 steps per interval
 
 
 class _Stop(Exception):
@@ -209,8 +210,8 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
 
     x0, x_end (2n): fixed start and end states; guess_x (N+1, 2n), guess_u
     (N, l): the warm start (N from its length); limits (l,) N m before
-    the margin; lower/upper (n,) position bounds along the motion (None:
-    unbounded). ``should_stop()`` true or ``max_time`` s passed ends the
+    the margin; lower/upper (2n,) bounds on the state (q, q') along the
+    motion (None: unbounded). ``should_stop()`` true or ``max_time`` s passed ends the
     solve early (not converged). ``progress(iteration, violation, cost)``
     is called once per iteration.
     """
@@ -256,10 +257,13 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     hr, hc = (np.array(a) for a in fns.HF.sparsity_out(0).get_triplet())
     R = (nz * k + hc).ravel()                  # (row, col) swapped: triu
     C = (nz * k + hr).ravel()
-    hv = ca.vec(fns.HF.map(N)(Xk, Uk, ca.reshape(lam_g, nx, N)))
+    # the mapped output's nonzeros: block by block, each in its own
+    # column-major order (R, C above enumerate them so)
+    blocks = fns.HF.map(N)(Xk, Uk, ca.reshape(lam_g, nx, N))
     order = np.lexsort((R, C))
     H = ca.MX(ca.Sparsity.triplet(nw, nw, R[order].tolist(),
-                                  C[order].tolist()), hv[order.tolist()])
+                                  C[order].tolist()),
+              blocks.nz[order.tolist()])
     cr, cc, cv = [], [], []
     block_u = 2.0 * dt * np.eye(l)
     block_r = 2.0 * options.rate_weight * dt * S.T @ S
@@ -337,9 +341,9 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     lb = np.full((N, nz), -np.inf)
     ub = np.full((N, nz), np.inf)
     if lower is not None:
-        lb[:, :n] = lower
+        lb[:, :nx] = lower
     if upper is not None:
-        ub[:, :n] = upper
+        ub[:, :nx] = upper
     lb[:, nx:], ub[:, nx:] = -lim, lim
     lb[0, :nx] = ub[0, :nx] = x0
     lbw = np.concatenate([lb.ravel(), x_end])
@@ -361,4 +365,4 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
         iterations=int(stats.get('iter_count', state['iter'])),
         cost=float(sol['f']), max_defect=defect,
         time=time.perf_counter() - t_start,
-        t=dt * np.arange(N + 1), x=x, u=u)
+        t=dt * np.arange(N + 1), x=x, u=u, substeps=options.substeps)

@@ -1,0 +1,265 @@
+"""Plans that end balanced at the upright (goal level 4; no rclpy).
+
+One attempt: the paper's search (goal level 1) pumps the chain up and
+gives the warm start; the refinement (refine.py) optimizes it to the
+upright straight equilibrium at rest; then the same checks as any plan:
+
+(a) segments: each 20 ms interval re-integrated at 1 ms from its knot
+    reproduces the next knot (verify.verify_segments);
+(b) closed loop: the controller's laws on the simulator's physics. Along
+    the plan, joint-torque feedback with the plan's own time-varying LQR
+    (tspfl_controller.balance.joint_tvlqr, whose terminal cost is the
+    hold's cost-to-go); after it, the infinite-horizon LQR of the upright
+    (upright_hold_gain) for ``BalanceOptions.hold_time`` s. The plan
+    passes when the chain is still at level 4 at the end of that hold.
+
+The feedback acts on the joint torques, not on the task acceleration:
+the (theta_com, r_com) Jacobian is singular at the straight upright pose,
+so task-space PFL cannot be the law that arrives there.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from tspfl_controller.balance import (HoldLaw, TorqueFeedbackLaw,
+                                      joint_tvlqr, upright_hold_gain)
+from tspfl_planner.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
+                                 goal_levels, upright_deviation)
+from tspfl_planner.plan import densify
+from tspfl_planner.refine import RefineOptions, RefineResult, refine
+from tspfl_planner.search import SearchOptions, search
+from tspfl_planner.verify import verify_segments
+from tspfl_controller.task_space import make_task_space
+from tspfl_sim.chain import chain_params, rk4_steps
+from tspfl_sim.model import Robot
+
+
+@dataclass(frozen=True)
+class BalanceOptions:
+    refine: RefineOptions = field(default_factory=RefineOptions)
+    hold_time: float = 10.0       # s of balancing simulated by check (b)
+    hold_region: float = 0.3      # rad and rad/s: the hold's region
+    q_weight: float = 10.0        # 1/rad^2, LQR state cost (plan and hold)
+    dq_weight: float = 1.0        # s^2/rad^2
+    torque_weight: float = 1.0    # 1/(N m)^2
+
+    def validate(self) -> 'BalanceOptions':
+        self.refine.validate()
+        for name in ('hold_time', 'hold_region', 'q_weight', 'dq_weight',
+                     'torque_weight'):
+            x = getattr(self, name)
+            if not (math.isfinite(x) and x >= 0):
+                raise ValueError(f'balance.{name}: must be finite and >= 0, '
+                                 f'got {x}')
+        if self.hold_region <= 0:
+            raise ValueError('balance.hold_region: must be > 0')
+        if self.torque_weight <= 0:
+            raise ValueError('balance.torque_weight: must be > 0')
+        return self
+
+
+@dataclass
+class Hold:
+    """What the controller needs to balance after the plan."""
+    position: np.ndarray     # (n,) rad, the upright held
+    gain: np.ndarray         # (l, 2n) N m/rad, N m s/rad
+    period: float            # s
+    region: float            # rad, rad/s
+
+
+@dataclass
+class BalanceReport:
+    """Check (b) of a balanced plan."""
+    level: int                  # goal level at the end of the hold
+    hold_duration: float        # s balanced after the plan (inside region)
+    final_deviation: float      # rad, largest |theta_i - pi| at the end
+    max_torque: np.ndarray      # (n,) N m
+    saturated_fraction: float
+    time_reached: Optional[float]   # s, when level 4 was first met
+    t: np.ndarray = field(repr=False, default=None)
+    q: np.ndarray = field(repr=False, default=None)
+    dq: np.ndarray = field(repr=False, default=None)
+    tau: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def rms_error(self):        # the task-space report of other plans
+        return np.zeros(0)
+
+    @property
+    def final_theta_error(self) -> float:
+        return self.final_deviation
+
+
+def attach_feedback(robot: Robot, plan, options: BalanceOptions, *,
+                    period: float, physics_step: float) -> None:
+    """The plan's joint-torque TVLQR and its hold, onto ``plan``."""
+    traj = plan.trajectory
+    position = traj.q[-1].copy()
+    K_hold, S = upright_hold_gain(robot, position, period, physics_step,
+                                  options.q_weight, options.dq_weight,
+                                  options.torque_weight)
+    K = joint_tvlqr(robot, traj, period, physics_step, S, options.q_weight,
+                    options.dq_weight, options.torque_weight)
+    traj.feedback_gains, traj.feedback_period = K, period
+    plan.feedback_kind = 'joint_torque'
+    plan.hold = Hold(position=position, gain=K_hold, period=period,
+                     region=options.hold_region)
+
+
+def check_balanced(robot: Robot, plan, *, physics_step: float,
+                   control_period: float, hold_time: float,
+                   goal, record: bool = False) -> BalanceReport:
+    """Check (b): the plan tracked with its own gains, then held."""
+    traj, hold = plan.trajectory, plan.hold
+    law = TorqueFeedbackLaw(robot)
+    holder = HoldLaw(robot, hold.position, hold.gain, hold.region)
+    chain = chain_params(robot)
+    com = make_task_space('com_polar')
+    r_straight = robot.straight_com_radius()
+    q, dq = traj.q[0].copy(), traj.dq[0].copy()
+    per = max(1, int(round(control_period / physics_step)))
+    total = int(round((plan.duration + hold_time) / physics_step))
+    winding = np.abs(q)
+    tau = np.zeros(robot.n)
+    max_tau = np.zeros(robot.n)
+    sat = ctrl = 0
+    inside_since, t_reached = None, None
+    logs = ([], [], [], []) if record else None
+    t = 0.0
+    for k in range(total):
+        t = k * physics_step
+        if k % per == 0:
+            if t <= plan.duration:
+                out = law(q, dq, traj.at(t))
+            else:
+                out, inside, _ = holder(q, dq)
+                if inside and inside_since is None:
+                    inside_since = t
+                elif not inside:
+                    inside_since = None
+            tau = out.tau
+            ctrl += 1
+            sat += bool(np.any(out.saturated))
+        max_tau = np.maximum(max_tau, np.abs(tau))
+        if record:
+            for log, x in zip(logs, (t, q.copy(), dq.copy(), tau.copy())):
+                log.append(x)
+        q, dq = rk4_steps(chain, q, dq, tau, physics_step)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            break
+        winding = np.maximum(winding, np.abs(q))
+        if t_reached is None and k % per == 0:
+            if _level(goal, com, robot, r_straight, q, dq, winding) \
+                    >= LEVEL_BALANCED:
+                t_reached = t
+    level = _level(goal, com, robot, r_straight, q, dq, winding)
+    end = plan.duration + hold_time
+    held = 0.0 if inside_since is None else max(0.0, end - max(
+        inside_since, plan.duration))
+    return BalanceReport(
+        level=level, hold_duration=held,
+        final_deviation=upright_deviation(q) if np.all(np.isfinite(q))
+        else math.inf,
+        max_torque=max_tau, saturated_fraction=sat / max(ctrl, 1),
+        time_reached=t_reached,
+        t=np.array(logs[0]) if record else None,
+        q=np.array(logs[1]) if record else None,
+        dq=np.array(logs[2]) if record else None,
+        tau=np.array(logs[3]) if record else None)
+
+
+def _level(goal, com, robot, r_straight, q, dq, winding) -> int:
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        return 0
+    theta, r = com.evaluate(robot, q, dq).y
+    return int(goal_levels(goal, np.array([theta]), np.array([r]),
+                           r_straight, q[None], dq[None], winding[None])[0])
+
+
+def com_angle_range(robot: Robot, q) -> float:
+    """Range of the unwound theta_com over the joint angles q (k, n), rad:
+    2 pi or more means the COM circled the pivot."""
+    if len(q) == 0:
+        return 0.0
+    p = chain_params(robot)
+    w = p.com_weights
+    theta = np.cumsum(q, axis=1)
+    angle = np.unwrap(np.arctan2(np.sin(theta) @ w, np.cos(theta) @ w))
+    return float(angle.max() - angle.min())
+
+
+@dataclass
+class BalancedAttempt:
+    """What one level-4 attempt produced, for planning.py to report."""
+    code: str                   # 'ok' | 'no_warm_plan' | 'refine_failed' |
+    #                             'segments' | 'feedback' | 'closed_loop'
+    message: str
+    plan: object                # Plan or None
+    level: int
+    refinement: Optional[RefineResult] = None
+    segments: object = None
+    closed_loop: Optional[BalanceReport] = None
+
+
+def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
+                     verify, balance: BalanceOptions, params=None,
+                     should_stop=None, log=None) -> BalancedAttempt:
+    """One level-4 attempt (module docstring); ``opts.max_time`` bounds
+    search and refinement together."""
+    t0 = time.perf_counter()
+    balance.validate()
+    level1 = replace(opts.goal, level=LEVEL_COM_UPRIGHT)
+    result = search(robot, q0, dq0, opts.with_overrides(goal=level1),
+                    seed=seed, params=params, should_stop=should_stop)
+    warm = densify(robot, result, params) if result.found else None
+    left = opts.max_time - (time.perf_counter() - t0)
+    ref = refine(robot, q0, dq0, warm.trajectory if warm else None,
+                 options=balance.refine, search_options=opts,
+                 stats=result.stats, should_stop=should_stop,
+                 max_time=left, log=log)
+    found_by = (f'search: {result.message}' if result.found else
+                f'search found no warm start ({result.message})')
+    if not ref.found:
+        return BalancedAttempt('refine_failed', f'{found_by}; {ref.message}',
+                               warm, result.level if warm else 0,
+                               refinement=ref)
+    plan = densify(robot, ref.result, params)
+    plan.refinement = ref
+    seg = verify_segments(robot, plan, fine_step=verify.fine_step,
+                          tolerance=verify.segment_tolerance)
+    head = f'{found_by}; {ref.message}'
+    if not seg.ok:
+        return BalancedAttempt('segments', f'{head}, but the segment check '
+                               f'failed: {seg.message}', plan,
+                               ref.result.level, ref, seg)
+    try:
+        attach_feedback(robot, plan, balance, period=verify.control_period,
+                        physics_step=verify.fine_step)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return BalancedAttempt('feedback', f'{head}; no feedback: {exc}',
+                               plan, ref.result.level, ref, seg)
+    if not verify.closed_loop:
+        return BalancedAttempt('ok', f'{head}; {seg.message}; closed-loop '
+                               f'check not run', plan, ref.result.level, ref,
+                               seg)
+    goal = plan.result.options.goal
+    cl = check_balanced(robot, plan, physics_step=verify.fine_step,
+                        control_period=verify.control_period,
+                        hold_time=balance.hold_time, goal=goal)
+    if cl.level < LEVEL_BALANCED:
+        return BalancedAttempt(
+            'closed_loop', f'{head}; segments verified, but in closed loop '
+            f'the chain ended at level {cl.level} ({cl.final_deviation:.3f} '
+            f'rad from upright after {balance.hold_time:g} s of holding)',
+            plan, ref.result.level, ref, seg, cl)
+    return BalancedAttempt(
+        'ok', f'{head}; segments verified; closed loop balanced '
+        f'{cl.hold_duration:.1f} s after the plan ({cl.final_deviation:.1e} '
+        f'rad from upright, peak torque {np.max(cl.max_torque):.2f} N m)',
+        plan, LEVEL_BALANCED, ref, seg, cl)

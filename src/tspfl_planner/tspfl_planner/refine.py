@@ -1,0 +1,266 @@
+"""Refine a swing-up to the upright straight equilibrium at rest (no rclpy).
+
+The search's plans meet goal level 1 by passing the vertical at speed;
+they are warm starts here. ``refine`` solves the multiple-shooting problem
+of shooting.py from the search's plan (or, when there is none, from a
+straight line from the start to the upright) and returns the knots as a
+``SearchResult``, so the plan is made dense, checked segment by segment and
+given its feedback exactly as a search's plan is.
+
+The upright has many branches: each absolute link angle pi + 2 pi k_i. The
+first solve ends on the branch the warm start arrives on (k_i from its last
+state), unbounded. With ``unwound`` the solution is then clipped into the
+bounds of goal level 2 (relative joints within +-pi, the base within
++-2 pi) and solved again ending on the branch of the base alone (every
+relative joint 0): a continuation, because a direct bounded solve from a
+poor guess rarely converges.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, List, Optional
+
+import numpy as np
+
+from tspfl_planner.goals import (GoalSpec, LEVEL_BALANCED, goal_levels,
+                                 whirl_bounds, wrap)
+from tspfl_planner.kernels import chain_params, point_polar_batch
+from tspfl_planner.search import SearchOptions, SearchResult, SearchStats
+from tspfl_planner.shooting import (IntervalFunctions, ShootingOptions,
+                                    ShootingResult, solve)
+from tspfl_sim.model import Robot
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    shooting: ShootingOptions = field(default_factory=ShootingOptions)
+    unwound: bool = True             # end as goal level 2 allows (see above)
+    linear_duration: float = 8.0     # s, horizon of the straight-line guess
+    linear_fallback: bool = True     # try the straight line when the warm
+    #                                  start fails or there is none
+    max_joint_speed: float = 0.0     # rad/s bound on every |q_i'| (0: none)
+
+    def validate(self) -> 'RefineOptions':
+        self.shooting.validate()
+        if not (math.isfinite(self.linear_duration)
+                and self.linear_duration >= 10 * self.shooting.interval):
+            raise ValueError(f'refine.linear_duration: must be at least 10 '
+                             f'intervals, got {self.linear_duration} s')
+        if not (math.isfinite(self.max_joint_speed)
+                and self.max_joint_speed >= 0):
+            raise ValueError(f'refine.max_joint_speed: must be >= 0 rad/s, '
+                             f'got {self.max_joint_speed}')
+        return self
+
+
+@dataclass
+class RefineResult:
+    found: bool
+    message: str
+    warm_start: str                  # 'search' or 'linear'
+    solves: List[ShootingResult]     # in the order they ran
+    result: Optional[SearchResult]   # the refined knots (None: nothing)
+    time: float = 0.0
+
+    @property
+    def iterations(self) -> int:
+        return sum(s.iterations for s in self.solves)
+
+    @property
+    def final(self) -> Optional[ShootingResult]:
+        return self.solves[-1] if self.solves else None
+
+
+def upright_branch(q_last, unwound: bool) -> np.ndarray:
+    """Joint angles of the upright straight pose nearest to the absolute
+    angles of ``q_last``: each theta_i = pi + 2 pi k_i. ``unwound``: the
+    relative joints 0 and the base at +pi or -pi."""
+    q_last = np.asarray(q_last, dtype=float)
+    theta = np.cumsum(q_last)
+    if unwound:
+        end = np.zeros_like(q_last)
+        end[0] = math.pi if theta[0] >= 0 else -math.pi
+        return end
+    k = np.round((theta - math.pi) / (2 * math.pi))
+    return np.diff(np.concatenate([[0.0], math.pi + 2 * math.pi * k]))
+
+
+def guess_from_trajectory(robot: Robot, traj, interval: float):
+    """(x (N+1, 2n), u (N, l), N) sampled from a dense plan at the knots of
+    ``interval``; the torque of each interval is the plan's at its middle."""
+    N = max(1, int(math.ceil(traj.duration / interval - 1e-9)))
+    t = interval * np.arange(N + 1)
+    x = np.array([_state(traj, min(tk, traj.duration)) for tk in t])
+    mid = np.minimum(t[:-1] + 0.5 * interval, traj.duration)
+    u = np.array([traj.at(tm).tau[robot.actuated] for tm in mid])
+    return x, u, N
+
+
+def _state(traj, t):
+    i = int(np.searchsorted(traj.t, t, side='right') - 1)
+    i = min(max(i, 0), traj.t.size - 2) if traj.t.size > 1 else 0
+    if traj.t.size == 1:
+        return np.concatenate([traj.q[0], traj.dq[0]])
+    span = traj.t[i + 1] - traj.t[i]
+    a = 0.0 if span <= 0 else (t - traj.t[i]) / span
+    q = (1 - a) * traj.q[i] + a * traj.q[i + 1]
+    dq = (1 - a) * traj.dq[i] + a * traj.dq[i + 1]
+    return np.concatenate([q, dq])
+
+
+def linear_guess(robot: Robot, x0, q_end, duration: float, interval: float):
+    """A straight line in q from the start to ``q_end`` at constant rate,
+    zero torque: the warm start when there is no plan."""
+    N = int(round(duration / interval))
+    n = robot.n
+    s = np.linspace(0.0, 1.0, N + 1)[:, None]
+    q = (1 - s) * x0[:n] + s * q_end
+    dq = np.repeat(((q_end - x0[:n]) / (N * interval))[None], N + 1, 0)
+    return np.hstack([q, dq]), np.zeros((N, robot.actuated.size)), N
+
+
+def refine(robot: Robot, q0, dq0, warm=None, *,
+           options: RefineOptions = RefineOptions(),
+           search_options: SearchOptions = SearchOptions(),
+           stats: Optional[SearchStats] = None,
+           should_stop: Optional[Callable[[], bool]] = None,
+           progress: Optional[Callable[[int, float, float], None]] = None,
+           max_time: float = math.inf,
+           log: Optional[Callable[[str], None]] = None) -> RefineResult:
+    """Optimize a swing-up from (q0, dq0) to the upright at rest.
+
+    ``warm``: a dense plan (``Plan.trajectory``) to start from, or None.
+    Returns the refined knots as a SearchResult whose options carry goal
+    level 4 (``found`` only where every solve converged and the end is
+    balanced)."""
+    t0 = time.perf_counter()
+    options.validate()
+    so = options.shooting
+    n = robot.n
+    x0 = np.concatenate([np.asarray(q0, float), np.asarray(dq0, float)])
+    fns = IntervalFunctions(robot, so.interval, so.substeps, log=log)
+    limits = robot.torque_limits[robot.actuated]
+    speed = options.max_joint_speed
+    lo_v = np.full(n, -speed if speed > 0 else -np.inf)
+    attempts = []
+    if warm is not None:
+        attempts.append('search')
+    if warm is None or options.linear_fallback:
+        attempts.append('linear')
+    solves: List[ShootingResult] = []
+    iteration = [0]
+
+    def counted(i, violation, cost):
+        iteration[0] += 1
+        if progress is not None:
+            progress(iteration[0], violation, cost)
+
+    def left():
+        return max_time - (time.perf_counter() - t0)
+
+    last_msg = 'no solve ran'
+    for source in attempts:
+        if left() <= 0 or (should_stop and should_stop()):
+            break
+        if source == 'search':
+            gx, gu, N = guess_from_trajectory(robot, warm, so.interval)
+            q_end = upright_branch(gx[-1, :n], unwound=False)
+        else:
+            q_end = upright_branch(np.array([math.pi] + [0.0] * (n - 1)),
+                                   unwound=False)
+            gx, gu, N = linear_guess(robot, x0, q_end, options.linear_duration,
+                                     so.interval)
+        x_end = np.concatenate([q_end, np.zeros(n)])
+        lower = np.concatenate([np.full(n, -np.inf), lo_v])
+        upper = -lower
+        first = solve(fns, x0, x_end, gx, gu, limits=limits, options=so,
+                      lower=lower, upper=upper, should_stop=should_stop,
+                      progress=counted, max_time=left())
+        solves.append(first)
+        if not first.converged:
+            last_msg = (f'from the {source} guess: IPOPT {first.status} '
+                        f'after {first.iterations} iterations')
+            if log:
+                log(f'refinement {last_msg}')
+            continue
+        best = first
+        if options.unwound and not _is_unwound(first.x[:, :n]):
+            lo_q, hi_q = whirl_bounds(n)
+            q_end = upright_branch(first.x[-1, :n], unwound=True)
+            x_end = np.concatenate([q_end, np.zeros(n)])
+            gx = first.x.copy()
+            gx[:, :n] = np.clip(gx[:, :n], lo_q, hi_q)
+            lower = np.concatenate([lo_q, lo_v])
+            upper = np.concatenate([hi_q, -lo_v])
+            second = solve(fns, x0, x_end, gx, first.u, limits=limits,
+                           options=so, lower=lower, upper=upper,
+                           should_stop=should_stop, progress=counted,
+                           max_time=left())
+            solves.append(second)
+            if not second.converged:
+                last_msg = (f'from the {source} guess: the unbounded solve '
+                            f'converged ({first.iterations} iterations) but '
+                            f'the unwound one did not: IPOPT '
+                            f'{second.status} after {second.iterations} '
+                            f'iterations')
+                if log:
+                    log(f'refinement {last_msg}')
+                continue
+            best = second
+        result = as_search_result(robot, best, search_options, stats)
+        return RefineResult(
+            found=result.level >= LEVEL_BALANCED,
+            message=(f'refined from the {source} guess to the upright at '
+                     f'rest in {sum(s.iterations for s in solves)} IPOPT '
+                     f'iterations, {time.perf_counter() - t0:.1f} s (cost '
+                     f'{best.cost:.2f} N^2 m^2 s, knot defects '
+                     f'{best.max_defect:.0e})'),
+            warm_start=source, solves=solves, result=result,
+            time=time.perf_counter() - t0)
+    if left() <= 0:
+        last_msg = f'budget spent ({last_msg})'
+    if should_stop and should_stop():
+        last_msg = f'cancelled ({last_msg})'
+    return RefineResult(found=False, message=f'refinement failed: {last_msg}',
+                        warm_start=attempts[-1] if attempts else 'none',
+                        solves=solves, result=None,
+                        time=time.perf_counter() - t0)
+
+
+def _is_unwound(q) -> bool:
+    lo, hi = whirl_bounds(q.shape[1])
+    return bool(np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9))
+
+
+def as_search_result(robot: Robot, sol: ShootingResult,
+                     search_options: SearchOptions,
+                     stats: Optional[SearchStats] = None) -> SearchResult:
+    """The optimized knots in the form of a search's result (one segment
+    per interval, torque held), with goal level 4 as their goal."""
+    n = robot.n
+    q, dq = sol.x[:, :n], sol.x[:, n:]
+    tau = np.zeros((sol.u.shape[0], n))
+    tau[:, robot.actuated] = sol.u
+    goal = replace(search_options.goal, level=LEVEL_BALANCED)
+    opts = search_options.with_overrides(goal=goal)
+    p = chain_params(robot)
+    y, _, _, _ = point_polar_batch(p, q[-1:], dq[-1:], 'com',
+                                   ('angle', 'radius'))
+    winding = np.max(np.abs(q), axis=0)
+    level = int(goal_levels(goal, y[:, 0], y[:, 1],
+                            robot.straight_com_radius(), q[-1:], dq[-1:],
+                            winding[None])[0])
+    dim = len(opts.action_half_width)
+    substeps = np.full(sol.u.shape[0], sol.substeps, dtype=int)
+    return SearchResult(
+        found=level >= LEVEL_BALANCED, level=level,
+        message=f'optimized to the upright at rest (level {level})',
+        stop_reason='goal' if level >= LEVEL_BALANCED else 'depth_limit',
+        t=sol.t.copy(), substeps=substeps, q=q.copy(), dq=dq.copy(),
+        tau=tau, v=np.zeros((tau.shape[0], dim)),
+        stats=stats if stats is not None else SearchStats(), options=opts,
+        winding=winding, goal_error=float(abs(wrap(y[0, 0] - math.pi))))
+
