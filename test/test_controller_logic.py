@@ -253,3 +253,237 @@ def test_target_point():
     theta = make_task_space('theta_com')
     assert target_point(theta, [0.0], 0.3) == pytest.approx((0, 0, -0.3))
     assert target_point(make_task_space('collocated'), [0.0], 0.3) is None
+
+
+# -- plans that end at the upright: joint-torque gains and the hold -----------
+
+def _reverse_joints(msg, n):
+    """The same plan with its joints listed in reverse order (every joint
+    array and gain column reordered): the reader must undo it."""
+    names = list(msg.joint_names)[::-1]
+    msg.joint_names = names
+    msg.joint_trajectory.joint_names = names
+    for pt in msg.joint_trajectory.points:
+        for f in ('positions', 'velocities', 'accelerations', 'effort'):
+            setattr(pt, f, list(getattr(pt, f))[::-1])
+    rev = list(range(n))[::-1] + [n + i for i in range(n)][::-1]
+    l = len(msg.hold_gain) // (2 * n)
+    K = np.array(msg.feedback_gains).reshape(-1, l, 2 * n)[:, :, rev]
+    msg.feedback_gains = K.ravel().tolist()
+    msg.hold_gain = np.array(msg.hold_gain).reshape(l, 2 * n)[:, rev] \
+        .ravel().tolist()
+    msg.hold_position = list(msg.hold_position)[::-1]
+
+
+@pytest.mark.parametrize('pattern', ['PA', 'PAPAA'])
+@pytest.mark.parametrize('reverse', [False, True])
+def test_joint_torque_gains_and_hold_survive_the_message(pattern, reverse):
+    from balance_plans import upright_plan_msg, upright_trajectory
+    from tspfl_controller import balance
+    from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE,
+                                            reference_from_msg)
+    robot = Robot.from_pattern(pattern)
+    n, l = robot.n, robot.actuated.size
+    msg = upright_plan_msg(robot, 0.5, region=0.4)
+    traj, q_star = upright_trajectory(robot, 0.5)
+    K_hold, S = balance.upright_hold_gain(robot, q_star, 0.002, 0.001)
+    gains = balance.joint_tvlqr(robot, traj, 0.002, 0.001, S)
+    if reverse:
+        _reverse_joints(msg, n)
+    tracked = reference_from_msg(robot, msg)
+    assert tracked.feedback_kind == FEEDBACK_JOINT_TORQUE
+    assert tracked.trajectory.feedback_gains.shape == (250, l, 2 * n)
+    assert np.array_equal(tracked.trajectory.feedback_gains, gains)
+    assert tracked.trajectory.feedback_period == 0.002
+    hold = tracked.hold
+    assert np.array_equal(hold.position, q_star)
+    assert np.array_equal(hold.gain, K_hold)
+    assert hold.period == 0.002 and hold.region == 0.4
+    # the gain of each period reaches the law as ref.K (l, 2n)
+    assert tracked.trajectory.at(0.1).K.shape == (l, 2 * n)
+
+
+def test_task_acceleration_plans_read_as_before():
+    from msg_samples import make_plan
+    from tspfl_controller.plan_msgs import (FEEDBACK_TASK_ACCELERATION,
+                                            reference_from_msg)
+    msg = make_plan(seed=3)
+    tracked = reference_from_msg(Robot.from_pattern(msg.joint_pattern), msg)
+    assert tracked.feedback_kind == FEEDBACK_TASK_ACCELERATION
+    assert tracked.hold is None
+    assert tracked.trajectory.feedback_gains.shape == (2, 2, 10)
+
+
+def _set(field, value):
+    return lambda m: setattr(m, field, value)
+
+
+@pytest.mark.parametrize('change, field', [
+    (_set('feedback_kind', 2), 'feedback_kind'),
+    # joint-torque gains read as task-acceleration ones: 1 x 4 is not 2 x 4
+    (lambda m: setattr(m, 'feedback_gains', list(m.feedback_gains)[:-4]),
+     'feedback_gains'),
+    (_set('feedback_gains', []), 'feedback_gains'),
+    (_set('hold_gain', [1.0, 2.0, 3.0]), 'hold_gain'),
+    (lambda m: setattr(m, 'hold_gain', [math.nan] + list(m.hold_gain)[1:]),
+     'hold_gain'),
+    (_set('hold_position', []), 'hold_position'),
+    (_set('hold_position', [math.pi]), 'hold_position'),
+    (_set('hold_position', [math.pi, math.inf]), 'hold_position'),
+    (_set('hold_period', 0.0), 'hold_period'),
+    (_set('hold_period', -0.002), 'hold_period'),
+    (_set('hold_period', math.nan), 'hold_period'),
+    (_set('hold_region', 0.0), 'hold_region'),
+    (_set('hold_region', -1.0), 'hold_region'),
+    (_set('hold_region', math.inf), 'hold_region'),
+    # the rest of a hold without its gain
+    (_set('hold_gain', []), 'hold_position'),
+])
+def test_malformed_balanced_plans_are_refused_by_name(change, field):
+    from balance_plans import upright_plan_msg
+    from tspfl_controller.plan_msgs import PlanError, reference_from_msg
+    robot = Robot.from_pattern('PA')
+    msg = upright_plan_msg(robot, 0.2)
+    change(msg)
+    with pytest.raises(PlanError, match=field):
+        reference_from_msg(robot, msg)
+
+
+def test_a_hold_without_gain_or_period_is_refused_by_name():
+    from balance_plans import upright_plan_msg
+    from tspfl_controller.plan_msgs import PlanError, reference_from_msg
+    robot = Robot.from_pattern('PA')
+    for keep in ('hold_period', 'hold_region'):
+        msg = upright_plan_msg(robot, 0.2)
+        msg.hold_gain, msg.hold_position = [], []
+        for other in ('hold_period', 'hold_region'):
+            if other != keep:
+                setattr(msg, other, 0.0)
+        with pytest.raises(PlanError, match=keep):
+            reference_from_msg(robot, msg)
+
+
+def test_fill_refuses_malformed_arguments_by_name():
+    from tspfl_msgs.msg import SwingUpPlan
+    from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE,
+                                            FEEDBACK_TASK_ACCELERATION,
+                                            fill_feedback, fill_hold)
+    msg = SwingUpPlan(joint_pattern='PA')
+    K = np.ones((1, 4))
+    fill_hold(msg, [math.pi, 0.0], K, 0.002, 0.3)
+    assert list(msg.hold_gain) == [1.0] * 4 and msg.hold_region == 0.3
+    for args, name in (((np.zeros(3), K, 0.002, 0.3), 'hold_position'),
+                       (([math.pi, 0.0], np.ones((2, 4)), 0.002, 0.3),
+                        'hold_gain'),
+                       (([math.pi, 0.0], K * math.nan, 0.002, 0.3),
+                        'hold_gain'),
+                       (([math.pi, 0.0], K, 0.0, 0.3), 'hold_period'),
+                       (([math.pi, 0.0], K, 0.002, -1.0), 'hold_region')):
+        with pytest.raises(ValueError, match=name):
+            fill_hold(msg, *args)
+    fill_feedback(msg, FEEDBACK_JOINT_TORQUE, np.ones((3, 1, 4)), 0.002)
+    assert msg.feedback_kind == FEEDBACK_JOINT_TORQUE
+    assert len(msg.feedback_gains) == 12
+    fill_feedback(msg, FEEDBACK_TASK_ACCELERATION, np.ones((3, 2, 4)), 0.002)
+    assert msg.feedback_kind == FEEDBACK_TASK_ACCELERATION
+    for args, name in (((FEEDBACK_JOINT_TORQUE, np.ones((3, 2, 4)), 0.002),
+                        'feedback_gains'),
+                       ((FEEDBACK_JOINT_TORQUE, np.ones((3, 1, 5)), 0.002),
+                        'feedback_gains'),
+                       ((7, np.ones((3, 1, 4)), 0.002), 'feedback_kind'),
+                       ((FEEDBACK_JOINT_TORQUE, np.ones((3, 1, 4)), 0.0),
+                        'feedback_period')):
+        with pytest.raises(ValueError, match=name):
+            fill_feedback(msg, *args)
+    with pytest.raises(ValueError, match='joint_pattern'):
+        fill_hold(SwingUpPlan(), [0.0], K, 0.002, 0.3)
+
+
+# -- which law runs when (balance.PlanLaws) ------------------------------------
+
+def test_plan_laws_track_balance_and_latch_leaving_the_region():
+    from balance_plans import upright_plan_msg
+    from tspfl_controller import balance
+    from tspfl_controller.plan_msgs import reference_from_msg
+    robot = Robot.from_pattern('PA')
+    tracked = reference_from_msg(robot, upright_plan_msg(robot, 0.5,
+                                                         region=0.2))
+    laws = balance.PlanLaws(robot, tracked, TrackingGains())
+    assert isinstance(laws.law, balance.TorqueFeedbackLaw)
+    q = np.array([math.pi + 0.01, -0.01])
+    dq = np.zeros(2)
+    step = laws.step(0.1, q, dq)
+    assert step.phase == balance.TRACKING
+    K = tracked.trajectory.feedback_gains[50]
+    want = -K @ np.concatenate([q - [math.pi, 0.0], dq])
+    assert np.allclose(step.out.tau_unclipped[1], want[0])
+    assert step.out.tau[0] == 0.0
+    step = laws.step(0.5, q, dq)                 # the plan's last instant
+    assert step.phase == balance.TRACKING
+    step = laws.step(0.502, q, dq)
+    assert step.phase == balance.BALANCING
+    assert np.allclose(step.out.tau_unclipped[1],
+                       -(tracked.hold.gain @ np.concatenate(
+                           [q - [math.pi, 0.0], dq]))[0])
+    assert step.deviation == pytest.approx(0.01)
+    # out of the region: said once with the output, then latched
+    far = np.array([math.pi + 0.3, 0.0])
+    step = laws.step(1.0, far, dq)
+    assert step.phase == balance.LEFT_REGION and step.out is not None
+    assert laws.left_at == 1.0 and laws.left_deviation == pytest.approx(0.3)
+    for t, state in ((1.002, far), (1.004, q)):
+        step = laws.step(t, state, dq)
+        assert step.phase == balance.LEFT_REGION and step.out is None
+
+
+def test_plan_laws_for_task_acceleration_plans_are_the_tracking_law():
+    """Unchanged: TrackingLaw along the plan and after it (HOLDING), the
+    same outputs as calling it directly."""
+    from msg_samples import make_plan
+    from tspfl_controller import balance
+    from tspfl_controller.plan_msgs import reference_from_msg
+    from tspfl_controller.tracking import TrackingLaw
+    msg = make_plan(seed=3)
+    robot = Robot.from_pattern(msg.joint_pattern)
+    tracked = reference_from_msg(robot, msg)
+    gains = TrackingGains()
+    laws = balance.PlanLaws(robot, tracked, gains)
+    assert isinstance(laws.law, TrackingLaw)
+    law = TrackingLaw(robot, make_task_space(tracked.task), gains)
+    rng = np.random.default_rng(1)
+    for t, phase in ((0.3, balance.TRACKING), (1.0, balance.TRACKING),
+                     (1.5, balance.HOLDING)):
+        q, dq = rng.normal(size=robot.n), rng.normal(size=robot.n)
+        step = laws.step(t, q, dq)
+        assert step.phase == phase
+        want = law(q, dq, tracked.trajectory.at(t))
+        assert np.array_equal(step.out.tau, want.tau)
+
+
+def test_plan_laws_without_a_hold_keep_the_last_gain():
+    from balance_plans import upright_plan_msg
+    from tspfl_controller import balance
+    from tspfl_controller.plan_msgs import reference_from_msg
+    robot = Robot.from_pattern('PA')
+    msg = upright_plan_msg(robot, 0.2)
+    msg.hold_gain, msg.hold_position = [], []
+    msg.hold_period = msg.hold_region = 0.0
+    tracked = reference_from_msg(robot, msg)
+    assert tracked.hold is None
+    laws = balance.PlanLaws(robot, tracked)
+    q, dq = np.array([math.pi + 0.01, 0.0]), np.zeros(2)
+    step = laws.step(1.0, q, dq)
+    assert step.phase == balance.HOLDING
+    K = tracked.trajectory.feedback_gains[-1]
+    assert np.allclose(step.out.tau_unclipped[1],
+                       -(K @ np.concatenate([q - [math.pi, 0.0], dq]))[0])
+
+
+def test_replan_monitor_request_respects_attempts_and_interval():
+    mon = ReplanMonitor(ReplanSettings(max_attempts=2, min_interval=1.0))
+    assert mon.request(0.0, 'left') == 'left' and mon.attempts == 1
+    assert mon.request(0.5, 'left') is None
+    assert mon.request(1.5, 'left') == 'left' and mon.attempts == 2
+    assert mon.request(5.0, 'left') is None
+    off = ReplanMonitor(ReplanSettings(enabled=False))
+    assert off.request(0.0, 'left') is None and off.attempts == 0

@@ -412,3 +412,84 @@ class HoldLaw:
         deviation = float(np.max(np.abs(dx)))
         out = self._out.make(q, dq, tau_a, self.y_position, True)
         return out, deviation <= self.region, deviation
+
+
+# --- which law runs when: the controller's plan logic -------------------------------
+
+TRACKING = 'tracking'           # along the plan
+HOLDING = 'holding'             # after a plan without a hold: its last pose
+BALANCING = 'balancing'         # after a plan with a hold: the hold law
+LEFT_REGION = 'left the hold region'   # latched until another plan
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One control step of :class:`PlanLaws`: the phase, the law's output
+    and the reference it tracked (None once the hold's region was left),
+    and the hold's deviation (rad, rad/s; nan outside the hold)."""
+    phase: str
+    out: Optional[TrackingOutput]
+    ref: Optional[Reference]
+    deviation: float = math.nan
+
+
+class PlanLaws:
+    """The laws of one tracked plan (``plan_msgs.TrackedPlan``) and when
+    each runs, for the controller node (plain, no rclpy):
+
+    - along the plan (t <= duration): task-space PFL (``TrackingLaw`` with
+      ``gains``) for FEEDBACK_TASK_ACCELERATION plans, joint-torque feedback
+      (:class:`TorqueFeedbackLaw` with the plan's gains) for
+      FEEDBACK_JOINT_TORQUE plans;
+    - after it, with a hold: BALANCING with :class:`HoldLaw` for as long as
+      the state stays in the hold's region; the first step outside returns
+      LEFT_REGION (with the hold's output, for the report) and every later
+      one LEFT_REGION without an output, until the plan is replaced;
+    - after it, without a hold: HOLDING, the same law on the plan's last
+      pose at rest (a joint-torque plan with its last gain).
+
+    ``step`` raises ValueError where the law does (a non-finite or wrongly
+    sized state)."""
+
+    def __init__(self, robot: Robot, tracked, gains=None):
+        from tspfl_controller.plan_msgs import FEEDBACK_JOINT_TORQUE
+        from tspfl_controller.tracking import TrackingGains, TrackingLaw
+        self.robot = robot
+        self.traj = tracked.trajectory
+        self.duration = self.traj.duration
+        self.task = make_task_space(tracked.task)
+        self.joint_torque = tracked.feedback_kind == FEEDBACK_JOINT_TORQUE
+        if self.joint_torque:
+            K = self.traj.feedback_gains
+            self.law = TorqueFeedbackLaw(
+                robot, self.task, fallback_gain=None if K is None else K[-1])
+        else:
+            self.law = TrackingLaw(robot, self.task,
+                                   gains if gains is not None
+                                   else TrackingGains())
+        h = tracked.hold
+        self.hold = (None if h is None else
+                     HoldLaw(robot, h.position, h.gain, h.region, self.task))
+        self.left_at: Optional[float] = None     # plan time, s
+        self.left_deviation = math.nan
+
+    def phase_at(self, t: float) -> str:
+        """The phase at plan time ``t`` (s), before the region test."""
+        if self.left_at is not None:
+            return LEFT_REGION
+        if t <= self.duration:
+            return TRACKING
+        return BALANCING if self.hold is not None else HOLDING
+
+    def step(self, t: float, q, dq) -> PlanStep:
+        phase = self.phase_at(t)
+        if phase == LEFT_REGION:
+            return PlanStep(phase, None, None, self.left_deviation)
+        if phase != BALANCING:
+            ref = self.traj.at(t)
+            return PlanStep(phase, self.law(q, dq, ref), ref)
+        out, inside, deviation = self.hold(q, dq)
+        if not inside:
+            self.left_at, self.left_deviation = t, deviation
+            phase = LEFT_REGION
+        return PlanStep(phase, out, self.hold.reference, deviation)

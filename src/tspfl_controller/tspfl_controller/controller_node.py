@@ -22,7 +22,11 @@ law is
 (or the plan's own feedback gains), null-space PD toward the plan's
 actuated joints (Theorem 2), the plan's torque as feed-forward, clipped to
 the limits; run as ``tracking.TrackingLaw`` (compiled for the plans' task
-spaces), the class the planner's closed-loop check runs too.
+spaces), the class the planner's closed-loop check runs too. A plan whose
+gains act on the joint torques (FEEDBACK_JOINT_TORQUE: plans refined to the
+upright, where the task Jacobian loses rank) is tracked with
+``balance.TorqueFeedbackLaw`` instead: tau = tau_d - K_k (x - x_d).
+Which law runs when is ``balance.PlanLaws``.
 
 Modes (ControllerState.MODE_*):
 - IDLE: no plan (or ~/stop): no commands are sent, so in lockstep sim time
@@ -32,6 +36,12 @@ Modes (ControllerState.MODE_*):
   state when it arrives (time-shifted to now) or on ~/start.
 - HOLDING: the plan has ended; its last pose is held at rest with the same
   law (and feed-forward of the last planned torque).
+- BALANCING: a plan that carries a hold gain (one that ends at the upright
+  at rest) has ended; the upright is held with that gain indefinitely
+  (``balance.HoldLaw``: tau = -K [q - hold_position; q'], clipped, passive
+  torque exactly 0). If the state leaves the hold's region the controller
+  says so and goes to SAFE_ZERO ('left the hold region'), after requesting
+  a re-plan where re-planning is on.
 - SAFE_ZERO: zero torque because the joint states are stale (none for
   ``joint_state_timeout`` s of wall time), not finite or malformed, the law
   is undefined there, or Jbar stayed rank-degenerate for longer than
@@ -65,11 +75,15 @@ from std_srvs.srv import Trigger
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_controller.plan_msgs import PlanError, plan_key, reference_from_msg
+from tspfl_controller.balance import (BALANCING as PHASE_BALANCING,
+                                      LEFT_REGION, TRACKING as PHASE_TRACKING,
+                                      PlanLaws)
+from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE, PlanError,
+                                        plan_key, reference_from_msg)
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
 from tspfl_controller.task_space import PointPolar, make_task_space
-from tspfl_controller.tracking import TrackingGains, TrackingLaw
+from tspfl_controller.tracking import TrackingGains
 from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
@@ -155,12 +169,13 @@ PARAMETERS = {
 }
 
 
-IDLE, TRACKING, HOLDING, SAFE = (ControllerState.MODE_IDLE,
-                                 ControllerState.MODE_TRACKING,
-                                 ControllerState.MODE_HOLDING,
-                                 ControllerState.MODE_SAFE_ZERO)
+IDLE, TRACKING, HOLDING, SAFE, BALANCING = (ControllerState.MODE_IDLE,
+                                            ControllerState.MODE_TRACKING,
+                                            ControllerState.MODE_HOLDING,
+                                            ControllerState.MODE_SAFE_ZERO,
+                                            ControllerState.MODE_BALANCING)
 MODE_NAMES = {IDLE: 'idle', TRACKING: 'tracking', HOLDING: 'holding',
-              SAFE: 'safe zero'}
+              SAFE: 'safe zero', BALANCING: 'balancing'}
 
 
 def ns_of(stamp) -> int:
@@ -173,7 +188,10 @@ class ActivePlan:
         self.tracked = tracked
         self.traj = tracked.trajectory
         self.task = make_task_space(tracked.task)
-        self.law = TrackingLaw(robot, self.task, gains)   # compiled if it can
+        # the law along the plan (TrackingLaw, compiled if it can, or
+        # joint-torque feedback) and the hold after it (balance.PlanLaws)
+        self.laws = PlanLaws(robot, tracked, gains)
+        self.law = self.laws.law
         self.start_ns = start_ns        # None: at the next joint state
         self.radius_task = (PointPolar(self.task.point, ('radius',))
                             if isinstance(self.task, PointPolar)
@@ -251,6 +269,7 @@ class ControllerNode(Node):
         self.state_stamp = None             # its stamp
         self.next_target_ns = 0
         self.said_no_planner = False
+        self.refusal: Optional[str] = None  # why the last plan was refused
 
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                               reliability=ReliabilityPolicy.RELIABLE)
@@ -390,29 +409,47 @@ class ControllerNode(Node):
                 raise PlanError(f'gains.kp/kd: need 1 or '
                                 f'{len(tracked.coordinate_names)} values for '
                                 f'{tracked.task}')
-        except PlanError as exc:
-            self.get_logger().error(f'refused a plan ({source}): {exc}')
+            start = self.latest[0] if self.latest is not None else None
+            active = ActivePlan(tracked, start, self.robot, self.gains)
+        except (PlanError, ValueError) as exc:
+            self.refusal = f'refused a plan ({source}): {exc}'
+            self.get_logger().error(self.refusal)
+            if self.plan is None:       # idle: say why in /controller_state
+                self.status = self.refusal
+                if self.latest is not None:
+                    self.publish_state(self.latest[0], self.latest[1],
+                                       self.latest[2], 0.0)
             return False
-        start = self.latest[0] if self.latest is not None else None
-        self.plan = ActivePlan(tracked, start, self.robot, self.gains)
+        self.refusal = None
+        self.plan = active
         self.law_ns = None
         self.monitor.restart_window()
         self.rank.reset()
         self.mode = TRACKING
         self.status = f'tracking a {tracked.duration:.2f} s plan ({source})'
         traj = tracked.trajectory
+        joint_torque = tracked.feedback_kind == FEEDBACK_JOINT_TORQUE
         with_gains = (traj.feedback_gains is not None
-                      and self.gains.plan_feedback)
-        fb = ("the plan's feedback gains (time-varying LQR)" if with_gains
+                      and (self.gains.plan_feedback or joint_torque))
+        fb = ("the plan's joint-torque feedback gains (time-varying LQR)"
+              if joint_torque else
+              "the plan's feedback gains (time-varying LQR)" if with_gains
               else 'PD on y')
-        if with_gains and abs(traj.feedback_period * 1e9
-                              - self.period_ns) > 1.0:
-            self.get_logger().warning(
-                f"the plan's feedback gains were designed for a "
-                f'{traj.feedback_period * 1e3:g} ms control period, this '
-                f'controller runs at {self.period_ns * 1e-6:g} ms: using them '
-                f'anyway (each held for its own period); set the planner\'s '
-                f'verify.control_period to match')
+        if tracked.hold is not None:
+            fb += (', then balancing with its hold gain (region '
+                   f'{tracked.hold.region:g})')
+        periods = [('feedback gains', traj.feedback_period)] if with_gains \
+            else []
+        if tracked.hold is not None:
+            periods.append(('hold gain', tracked.hold.period))
+        for what, period in periods:
+            if abs(period * 1e9 - self.period_ns) > 1.0:
+                self.get_logger().warning(
+                    f"the plan's {what} were designed for a "
+                    f'{period * 1e3:g} ms control period, this '
+                    f'controller runs at {self.period_ns * 1e-6:g} ms: using '
+                    f'them anyway (each held for its own period); set the '
+                    f"planner's verify.control_period to match")
         self.get_logger().info(
             f'{self.status}: seed {tracked.seed}, goal level '
             f'{tracked.goal_level}, task {tracked.task}, feedback: {fb}, '
@@ -430,7 +467,7 @@ class ControllerNode(Node):
             return resp
         msg = self.last_plan_msg
         resp.success = self.adopt(msg, 'started by ~/start')
-        resp.message = self.status
+        resp.message = self.status if resp.success else self.refusal
         return resp
 
     def on_stop(self, req, resp):
@@ -465,15 +502,18 @@ class ControllerNode(Node):
             reason = ('non-finite joint state', f'q = {q.tolist()}, '
                       f'dq = {dq.tolist()}')
         else:
-            ref = plan.traj.at(t_plan)
-            self.ref = ref
             try:
-                out = plan.law(q, dq, ref)
+                step = plan.laws.step(t_plan, q, dq)
             except ValueError as exc:
                 reason = ('the law is undefined here', str(exc))
             else:
+                out, phase = step.out, step.phase
+                if step.ref is not None:
+                    self.ref = step.ref
+                if phase == LEFT_REGION:
+                    reason = self.left_hold_region(plan, stamp, q, dq, step)
                 # (a finite sum proves every entry finite: the cheap test)
-                if not math.isfinite(sum(out.tau.tolist())) and \
+                elif not math.isfinite(sum(out.tau.tolist())) and \
                         not np.isfinite(out.tau).all():
                     reason = ('non-finite torque', f'{out.tau.tolist()}')
                 elif self.rank.degenerate(stamp * 1e-9, out.sigma_min):
@@ -489,21 +529,47 @@ class ControllerNode(Node):
             self.get_logger().info(f'recovered from "{self.safe_reason}": '
                                    f'torque on again')
             self.safe_reason = None
-        mode = TRACKING if t_plan <= plan.traj.duration else HOLDING
+        mode = (TRACKING if phase == PHASE_TRACKING else
+                BALANCING if phase == PHASE_BALANCING else HOLDING)
         if mode != self.mode:
             self.mode = mode
-            self.status = (f'tracking the plan (re-plans: {self.replans})'
-                           if mode == TRACKING else
-                           f'holding the last target of the plan since '
-                           f't = {(plan.start_ns * 1e-9 + plan.traj.duration):.3f}'
-                           f' s (re-plans: {self.replans})')
-            if mode == HOLDING:
+            end = plan.start_ns * 1e-9 + plan.traj.duration
+            if mode == TRACKING:
+                self.status = f'tracking the plan (re-plans: {self.replans})'
+            elif mode == BALANCING:
+                hold = plan.tracked.hold
+                self.status = (f'balancing at the upright with the plan\'s '
+                               f'hold gain since t = {end:.3f} s (region '
+                               f'{hold.region:g} rad, rad/s; re-plans: '
+                               f'{self.replans})')
+            else:
+                self.status = (f'holding the last target of the plan since '
+                               f't = {end:.3f} s (re-plans: {self.replans})')
+            if mode != TRACKING:
                 self.get_logger().info(self.status)
         self.command = out.tau
         self.publish_command(stamp)         # first: the simulator waits for it
         compute = time.thread_time() - t0
         self.publish_state(stamp, q, dq, compute, t_plan)
-        self.supervise(stamp, q, dq, out)
+        self.supervise(stamp, q, dq, out, balancing=mode == BALANCING)
+
+    def left_hold_region(self, plan, stamp, q, dq, step):
+        """The chain left the hold's region (latched until another plan):
+        the reason for zero torque, after asking for a re-plan where
+        re-planning is on."""
+        hold = plan.tracked.hold
+        left = plan.start_ns * 1e-9 + plan.laws.left_at
+        detail = (f'at t = {left:.3f} s the deviation from the held upright '
+                  f'was {plan.laws.left_deviation:.3g} > the region '
+                  f'{hold.region:g} (rad, rad/s)')
+        if step.out is not None and self.pending is None and \
+                self.replan_settings.enabled:
+            why = self.monitor.request(stamp * 1e-9, LEFT_REGION)
+            if why is not None:
+                self.request_replan(stamp, q, dq, f'{why}: {detail}')
+        if self.pending is not None:
+            detail += '; re-planning'
+        return LEFT_REGION, detail
 
     def go_safe(self, kind: str, detail: str, stamp: int, q=None, dq=None,
                 t0=None) -> None:
@@ -591,7 +657,7 @@ class ControllerNode(Node):
         self.state_pub.publish(s)
 
     # -- re-planning and the target -------------------------------------------
-    def supervise(self, stamp, q, dq, out) -> None:
+    def supervise(self, stamp, q, dq, out, balancing=False) -> None:
         plan = self.plan
         if self.target_period_ns > 0 and stamp >= self.next_target_ns:
             self.next_target_ns = stamp + self.target_period_ns
@@ -604,8 +670,10 @@ class ControllerNode(Node):
                     stamp, 1_000_000_000)
                 m.point.x, m.point.y, m.point.z = pt
                 self.target_pub.publish(m)
-        # (re-planning off: the monitor would only keep its history)
-        if self.pending is not None or not self.replan_settings.enabled:
+        # (re-planning off: the monitor would only keep its history;
+        # balancing: the hold's region decides instead)
+        if self.pending is not None or not self.replan_settings.enabled \
+                or balancing:
             return
         reason = self.monitor.update(stamp * 1e-9, out.error,
                                      bool(np.any(out.saturated)))

@@ -6,13 +6,20 @@ The planner writes a plan with ``tspfl_planner.conversions.plan_to_msg``;
 plan's start; joints in the robot's order) and checks it against the robot
 the controller was configured with. Anything inconsistent raises
 :class:`PlanError` naming the field.
+
+A plan's feedback gains act on the task acceleration (FEEDBACK_TASK_
+ACCELERATION, (k, p, 2n)) or on the actuated torques (FEEDBACK_JOINT_TORQUE,
+(k, l, 2n)); a plan that ends at the upright also carries the hold that
+balances there after it (hold_position, hold_gain, hold_period,
+hold_region: :class:`Hold`). :func:`fill_feedback` and :func:`fill_hold`
+write those fields into a message from numpy arrays.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -26,6 +33,24 @@ class PlanError(ValueError):
     """A plan message that cannot be tracked by this robot; says why."""
 
 
+#: SwingUpPlan.FEEDBACK_* (the message constants, without importing it)
+FEEDBACK_TASK_ACCELERATION = 0
+FEEDBACK_JOINT_TORQUE = 1
+FEEDBACK_KINDS = {FEEDBACK_TASK_ACCELERATION: 'task_acceleration',
+                  FEEDBACK_JOINT_TORQUE: 'joint_torque'}
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Balancing after the plan: tau = -gain [q - position; q'] while every
+    |q_i - position_i| and |q_i'| stays within ``region`` (robot's joint
+    order)."""
+    position: np.ndarray          # (n,) rad
+    gain: np.ndarray              # (l, 2n) N m/rad, N m s/rad
+    period: float                 # s, the control period it was designed for
+    region: float                 # rad, rad/s
+
+
 @dataclass(frozen=True)
 class TrackedPlan:
     trajectory: ReferenceTrajectory
@@ -35,6 +60,10 @@ class TrackedPlan:
     seed: int
     goal_level: int               # the level the planner searched for
     key: tuple                    # identifies the message (see plan_key)
+    #: what trajectory.feedback_gains act on: FEEDBACK_TASK_ACCELERATION
+    #: (v, gains (k, p, 2n)) or FEEDBACK_JOINT_TORQUE (gains (k, l, 2n))
+    feedback_kind: int = FEEDBACK_TASK_ACCELERATION
+    hold: Optional[Hold] = None   # balancing after the plan, if it carries one
 
     @property
     def duration(self) -> float:
@@ -69,23 +98,33 @@ def _rows(points, field: str, width: int, what: str) -> np.ndarray:
     return out
 
 
-def _feedback(msg, p: int, n: int, order, duration: float):
-    """(gains (k, p, 2n) in the robot's joint order, period s), or (None,
+def _finite(name: str, x) -> float:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        raise PlanError(f'{name}: not a number: {x!r}') from None
+    return x
+
+
+def _feedback(msg, rows: int, n: int, order, duration: float,
+              what: str = 'p'):
+    """(gains (k, rows, 2n) in the robot's joint order, period s), or (None,
     0.0) for a plan without feedback. k must cover the plan: one gain per
-    period of its ``duration`` (s)."""
+    period of its ``duration`` (s). ``what`` names the row count."""
     K = np.asarray(msg.feedback_gains, dtype=float)
-    period = float(msg.feedback_period)
+    period = _finite('feedback_period', msg.feedback_period)
     if K.size == 0:
         return None, 0.0
     if not (math.isfinite(period) and period > 0.0):
         raise PlanError(f'feedback_period: must be > 0 with feedback_gains, '
                         f'got {period}')
-    if K.size % (p * 2 * n):
+    if rows == 0 or K.size % (rows * 2 * n):
         raise PlanError(f'feedback_gains: {K.size} values are not a whole '
-                        f'number of {p} x {2 * n} gains')
+                        f'number of {rows} x {2 * n} gains ({what} = '
+                        f'{rows})')
     if not np.all(np.isfinite(K)):
         raise PlanError('feedback_gains: holds NaN or inf')
-    K = K.reshape(-1, p, 2 * n)
+    K = K.reshape(-1, rows, 2 * n)
     need = feedback_gain_count(duration, period)
     if K.shape[0] != need:
         raise PlanError(f'feedback_gains: {K.shape[0]} gains of '
@@ -93,6 +132,46 @@ def _feedback(msg, p: int, n: int, order, duration: float):
                         f'{need}')
     cols = list(order) + [n + i for i in order]
     return K[:, :, cols], period
+
+
+def _hold(msg, robot: Robot, order) -> Optional[Hold]:
+    """The plan's hold in the robot's joint order, or None (all its fields
+    empty and 0)."""
+    n, l = robot.n, robot.actuated.size
+    position = np.asarray(msg.hold_position, dtype=float)
+    gain = np.asarray(msg.hold_gain, dtype=float)
+    period = _finite('hold_period', msg.hold_period)
+    region = _finite('hold_region', msg.hold_region)
+    if gain.size == 0:
+        for name, empty in (('hold_position', position.size == 0),
+                            ('hold_period', period == 0.0),
+                            ('hold_region', region == 0.0)):
+            if not empty:
+                raise PlanError(f'{name}: set, but the plan has no '
+                                f'hold_gain')
+        return None
+    if position.size == 0:
+        raise PlanError('hold_position: missing (the plan has a hold_gain)')
+    if position.size != n:
+        raise PlanError(f'hold_position: {position.size} values, expected '
+                        f'{n}')
+    if not np.all(np.isfinite(position)):
+        raise PlanError('hold_position: holds NaN or inf')
+    if gain.size != l * 2 * n:
+        raise PlanError(f'hold_gain: {gain.size} values, expected {l} x '
+                        f'{2 * n} = {l * 2 * n}')
+    if not np.all(np.isfinite(gain)):
+        raise PlanError('hold_gain: holds NaN or inf')
+    if not (math.isfinite(period) and period > 0.0):
+        raise PlanError(f'hold_period: must be > 0 with a hold_gain, got '
+                        f'{period}')
+    if not (math.isfinite(region) and region > 0.0):
+        raise PlanError(f'hold_region: must be > 0 with a hold_gain, got '
+                        f'{region}')
+    cols = list(order) + [n + i for i in order]
+    return Hold(position=position[list(order)],
+                gain=gain.reshape(l, 2 * n)[:, cols], period=period,
+                region=region)
 
 
 def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
@@ -141,7 +220,21 @@ def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
         t = np.array([0.0, 1e-9])
         cols = {k: np.repeat(v, 2, 0) for k, v in cols.items()}
         task_rows = {k: np.repeat(v, 2, 0) for k, v in task_rows.items()}
-    gains, period = _feedback(msg, p, n, order, float(t[-1] - t[0]))
+    kind = int(msg.feedback_kind)
+    if kind not in FEEDBACK_KINDS:
+        raise PlanError(f'feedback_kind: unknown {kind}; known: '
+                        f'{sorted(FEEDBACK_KINDS)} (FEEDBACK_TASK_'
+                        f'ACCELERATION, FEEDBACK_JOINT_TORQUE)')
+    if kind == FEEDBACK_JOINT_TORQUE:
+        gains, period = _feedback(msg, robot.actuated.size, n, order,
+                                  float(t[-1] - t[0]), 'l')
+        if gains is None:
+            raise PlanError('feedback_gains: FEEDBACK_JOINT_TORQUE plans '
+                            'need their gains (there is no task-space PD to '
+                            'fall back on)')
+    else:
+        gains, period = _feedback(msg, p, n, order, float(t[-1] - t[0]))
+    hold = _hold(msg, robot, order)
     traj = ReferenceTrajectory(
         t=t - t[0], y=task_rows['y'], dy=task_rows['y_dot'],
         ddy=task_rows['y_ddot'], q=cols['positions'], dq=cols['velocities'],
@@ -152,4 +245,70 @@ def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
                        coordinate_units=tuple(ts.coordinate_units),
                        seed=int(msg.seed),
                        goal_level=int(msg.goal_level_requested),
-                       key=plan_key(msg))
+                       key=plan_key(msg), feedback_kind=kind, hold=hold)
+
+
+def _array(name: str, x, shape) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != tuple(shape) and a.size == int(np.prod(shape)) \
+            and a.ndim == 1:
+        a = a.reshape(shape)
+    if a.shape != tuple(shape):
+        raise ValueError(f'{name}: need shape {tuple(shape)}, got {a.shape}')
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f'{name}: holds NaN or inf')
+    return a
+
+
+def _pattern_sizes(msg) -> Tuple[int, int]:
+    pattern = msg.joint_pattern.upper()
+    if not pattern or set(pattern) - {'P', 'A'}:
+        raise ValueError(f'joint_pattern: set it before the gains (got '
+                         f'{msg.joint_pattern!r})')
+    return len(pattern), pattern.count('A')
+
+
+def fill_feedback(msg, kind: int, gains, period: float) -> None:
+    """Write feedback_kind, feedback_gains and feedback_period into the
+    SwingUpPlan ``msg`` (its joint_pattern set; joints in its joint order,
+    the pattern's, as plan_to_msg writes them): ``gains`` (k, p, 2n) for
+    FEEDBACK_TASK_ACCELERATION, (k, l, 2n) for FEEDBACK_JOINT_TORQUE, gain
+    i held from i * ``period`` s. Raises ValueError for a malformed
+    argument, naming it."""
+    import array
+    n, l = _pattern_sizes(msg)
+    if kind not in FEEDBACK_KINDS:
+        raise ValueError(f'feedback_kind: unknown {kind!r}; known: '
+                         f'{sorted(FEEDBACK_KINDS)}')
+    K = np.asarray(gains, dtype=float)
+    if K.ndim != 3 or K.shape[2] != 2 * n or K.shape[0] == 0 or (
+            kind == FEEDBACK_JOINT_TORQUE and K.shape[1] != l):
+        rows = 'l' if kind == FEEDBACK_JOINT_TORQUE else 'p'
+        raise ValueError(f'feedback_gains: need shape (k, {rows}, {2 * n}) '
+                         f'with k >= 1' + (f', l = {l}' if rows == 'l'
+                                           else '') + f', got {K.shape}')
+    if not np.all(np.isfinite(K)):
+        raise ValueError('feedback_gains: holds NaN or inf')
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f'feedback_period: must be > 0, got {period}')
+    msg.feedback_kind = int(kind)
+    msg.feedback_period = float(period)
+    msg.feedback_gains = array.array('d', K.ravel())
+
+
+def fill_hold(msg, position, gain, period: float, region: float) -> None:
+    """Write hold_position (n), hold_gain ((l, 2n) row-major), hold_period
+    and hold_region into the SwingUpPlan ``msg`` (its joint_pattern set;
+    joints in its joint order). Raises ValueError for a malformed argument,
+    naming it."""
+    import array
+    n, l = _pattern_sizes(msg)
+    position = _array('hold_position', position, (n,))
+    gain = _array('hold_gain', gain, (l, 2 * n))
+    for name, x in (('hold_period', period), ('hold_region', region)):
+        if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+            raise ValueError(f'{name}: must be finite and > 0, got {x!r}')
+    msg.hold_position = array.array('d', position)
+    msg.hold_gain = array.array('d', gain.ravel())
+    msg.hold_period = float(period)
+    msg.hold_region = float(region)

@@ -75,6 +75,21 @@ class ReplanMonitor:
         self._sat_count = 0
         self._over_since = None
 
+    def request(self, t: float, reason: str) -> Optional[str]:
+        """A re-plan asked for by the caller (e.g. the chain left the
+        hold's region): ``reason`` if re-planning is on and the attempts
+        and ``min_interval`` allow one now (it counts as an attempt), else
+        None."""
+        s = self.settings
+        if not s.enabled or self.attempts >= s.max_attempts:
+            return None
+        if self.last_request is not None and \
+                t - self.last_request < s.min_interval:
+            return None
+        self.attempts += 1
+        self.last_request = t
+        return reason
+
     def saturated_share(self) -> float:
         return self._sat_count / len(self._sat) if self._sat else 0.0
 
