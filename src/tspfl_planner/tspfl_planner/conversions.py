@@ -12,6 +12,7 @@ from tspfl_msgs.msg import (PlannerStatistics, PlanVerification, SwingUpPlan,
                             TaskSpacePoint)
 
 from tspfl_planner import kernels
+from tspfl_planner.balanced import com_angle_range
 from tspfl_planner.planning import PlanOutcome
 from tspfl_planner.search import PLANNING_TASKS
 
@@ -57,6 +58,14 @@ def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
         msg.feedback_period = float(tr.feedback_period)
         # (an array.array is taken as is; a list is checked value by value)
         msg.feedback_gains = array.array('d', tr.feedback_gains.ravel())
+        msg.feedback_kind = (SwingUpPlan.FEEDBACK_JOINT_TORQUE
+                             if plan.feedback_kind == 'joint_torque'
+                             else SwingUpPlan.FEEDBACK_TASK_ACCELERATION)
+    if plan.hold is not None:
+        msg.hold_position = plan.hold.position.tolist()
+        msg.hold_gain = array.array('d', np.ravel(plan.hold.gain))
+        msg.hold_period = float(plan.hold.period)
+        msg.hold_region = float(plan.hold.region)
     p = kernels.chain_params(robot)
     yq, _, _, _ = kernels.point_polar_batch(p, res.q[-1:], res.dq[-1:], 'com',
                                             ('angle', 'radius'))
@@ -72,7 +81,17 @@ def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
         final_energy_error=float(energy - kernels.upright_energy(p)),
         goal_level_reached=int(res.level),
         joint_winding=res.q[-1].tolist(),
-        max_joint_winding=np.max(np.abs(tr.q), axis=0).tolist())
+        max_joint_winding=np.max(np.abs(tr.q), axis=0).tolist(),
+        com_angle_range=com_angle_range(robot, tr.q))
+    ref = plan.refinement
+    if ref is not None:
+        st = msg.statistics
+        st.refine_warm_start = ref.warm_start
+        st.refine_iterations = int(ref.iterations)
+        st.refine_time = float(ref.time)
+        if ref.final is not None:
+            st.refine_cost = float(ref.final.cost)
+            st.refine_max_defect = float(ref.final.max_defect)
     v = PlanVerification(integration_step=float(verify_step),
                          segment_tolerance=float(segment_tolerance))
     seg, cl = outcome.segments, outcome.closed_loop
@@ -86,6 +105,8 @@ def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
     if cl is not None:
         v.closed_loop_ok = bool(cl.level >= opts.goal.level)
         v.closed_loop_goal_level = int(cl.level)
+        v.hold_duration = float(getattr(cl, 'hold_duration', 0.0))
+        v.final_deviation = float(getattr(cl, 'final_deviation', 0.0))
     v.message = '' if outcome.success else outcome.message
     msg.verification = v
     return msg

@@ -26,13 +26,16 @@ from tspfl_msgs.srv import PlanSwingUp
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.balanced import BalanceOptions
 from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
 from tspfl_planner.goals import GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
+from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
+from tspfl_planner.shooting import ShootingOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import run_node
@@ -84,7 +87,9 @@ SEARCH_DESCRIPTIONS = {
                    'the goal energy (0 = the paper\'s metric)',
 }
 GOAL_DESCRIPTIONS = {
-    'level': 'goal level searched for by default: 1, 2 or 3',
+    'level': 'goal level planned for by default: 1, 2, 3 or 4 (balanced: '
+             'the search, then trajectory optimization to the upright at '
+             'rest)',
     'theta_tolerance': 'rad, |theta_com - pi| accepted as upright',
     'radius_fraction': 'of the straight chain r_com, least accepted r_com',
     'straight_tolerance': 'rad, |q_i| (i >= 2) accepted as straight (level 3)',
@@ -108,6 +113,35 @@ FEEDBACK_DESCRIPTIONS = {
                       'problem well posed where torque costs nothing)',
 }
 
+REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
+    'interval': 's, each optimized torque is held this long',
+    'substeps': 'RK4 steps per interval in the final solve',
+    'coarse_substeps': 'RK4 steps per interval in the first solves '
+                       '(cheaper; the final solve uses substeps)',
+    'torque_margin': 'fraction of each torque limit the optimized motion '
+                     'leaves to feedback, in [0, 1)',
+    'rate_weight': 's^2/rad^2, cost weight of the absolute link rates',
+    'tolerance': "IPOPT's convergence tolerance",
+    'max_iterations': 'IPOPT iterations per solve',
+    'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
+               'the base within +-2 pi (the COM rises once)',
+    'linear_duration': 's, horizon of the straight-line guess',
+    'guesses': "warm starts tried in order: 'search' (the search's plan) "
+               "and 'linear' (a straight line to the upright)",
+    'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
+                       'motion (0 = none)',
+    'bound_margin': 'rad kept inside the unwound bounds for the tracking '
+                    'error',
+}
+BALANCE_DESCRIPTIONS = {    # balance.* (goal level 4 only)
+    'hold_time': 's of balancing after the plan in the closed-loop check',
+    'hold_region': 'rad and rad/s: the controller balances while every '
+                   '|q_i - q_i*| and |q_i\'| stays below this',
+    'q_weight': '1/rad^2, LQR cost of joint-angle error (plan and hold)',
+    'dq_weight': 's^2/rad^2, LQR cost of joint-rate error',
+    'torque_weight': '1/(N m)^2, LQR cost of feedback torque',
+}
+
 GAIN_DESCRIPTIONS = {
     'kp': '1/s^2, PD on the task coordinates y (closed-loop check)',
     'kd': '1/s, PD on y',
@@ -123,7 +157,9 @@ REQUEST_OVERRIDES = ('depth_limit', 'actions_per_dim', 'nodes_per_depth',
 
 
 def _ros_value(x):
-    return list(map(float, x)) if isinstance(x, tuple) else x
+    if isinstance(x, tuple):
+        return [v if isinstance(v, str) else float(v) for v in x]
+    return x
 
 
 class PlannerNode(Node):
@@ -149,6 +185,7 @@ class PlannerNode(Node):
             callback_group=ReentrantCallbackGroup())
         # check the parameters now, so a bad config fails at start-up
         self._defaults()
+        self._balance_options()
         self._warm_up()
         self.get_logger().info(
             f'planning swing-ups for {self.robot.pattern} on /plan_swing_up')
@@ -183,6 +220,18 @@ class PlannerNode(Node):
                                    'verify', VerifyOptions(),
                                    VERIFY_DESCRIPTIONS)).validate()
         return opts, verify
+
+    def _balance_options(self) -> BalanceOptions:
+        """BalanceOptions (goal level 4) from the node's parameters."""
+        shooting = ShootingOptions(**self._declare_group(
+            'refine', ShootingOptions(), REFINE_DESCRIPTIONS))
+        refine = self._declare_group('refine', RefineOptions(),
+                                     REFINE_DESCRIPTIONS)
+        refine['guesses'] = tuple(refine['guesses'])
+        return BalanceOptions(
+            refine=RefineOptions(shooting=shooting, **refine),
+            **self._declare_group('balance', BalanceOptions(),
+                                  BALANCE_DESCRIPTIONS)).validate()
 
     def _warm_up(self):
         """Compile the kernels now, not on the first request."""
@@ -220,9 +269,9 @@ class PlannerNode(Node):
         if t > 0:
             overrides['max_time'] = t
         if req.goal_level != 0:
-            if req.goal_level not in (1, 2, 3):
-                raise ValueError(f'goal_level: must be 0 (default), 1, 2 or '
-                                 f'3, got {req.goal_level}')
+            if req.goal_level not in (1, 2, 3, 4):
+                raise ValueError(f'goal_level: must be 0 (default), 1, 2, 3 '
+                                 f'or 4, got {req.goal_level}')
             overrides['goal'] = GoalSpec(**{**opts.goal.__dict__,
                                             'level': int(req.goal_level)})
         try:
@@ -266,7 +315,9 @@ class PlannerNode(Node):
         outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
                                 verify=verify, params=self.chain,
                                 should_stop=lambda: self._stopping,
-                                attempts=max(1, attempts))
+                                attempts=max(1, attempts),
+                                balance=self._balance_options(),
+                                log=self.get_logger().info)
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message

@@ -39,9 +39,16 @@ class RefineOptions:
     shooting: ShootingOptions = field(default_factory=ShootingOptions)
     unwound: bool = True             # end as goal level 2 allows (see above)
     linear_duration: float = 8.0     # s, horizon of the straight-line guess
-    linear_fallback: bool = True     # try the straight line when the warm
-    #                                  start fails or there is none
+    #: warm starts tried in this order: 'search' (the search's plan, when
+    #: it found one) and 'linear' (a straight line to the upright)
+    guesses: tuple = ('search', 'linear')
     max_joint_speed: float = 0.0     # rad/s bound on every |q_i'| (0: none)
+    coarse_substeps: int = 2         # RK4 steps per interval of the first
+    #                                  solves (cheaper); the last solve
+    #                                  uses shooting.substeps
+    bound_margin: float = 0.1        # rad kept inside the unwound bounds,
+    #                                  room for the tracking error in closed
+    #                                  loop (goal level 2 tests the motion)
 
     def validate(self) -> 'RefineOptions':
         self.shooting.validate()
@@ -49,6 +56,13 @@ class RefineOptions:
                 and self.linear_duration >= 10 * self.shooting.interval):
             raise ValueError(f'refine.linear_duration: must be at least 10 '
                              f'intervals, got {self.linear_duration} s')
+        if not self.guesses or set(self.guesses) - {'search', 'linear'}:
+            raise ValueError(f"refine.guesses: need one or more of 'search' "
+                             f"and 'linear', got {list(self.guesses)}")
+        if not (math.isfinite(self.bound_margin)
+                and 0 <= self.bound_margin < 1.0):
+            raise ValueError(f'refine.bound_margin: must be in [0, 1) rad, '
+                             f'got {self.bound_margin}')
         if not (math.isfinite(self.max_joint_speed)
                 and self.max_joint_speed >= 0):
             raise ValueError(f'refine.max_joint_speed: must be >= 0 rad/s, '
@@ -141,15 +155,15 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     so = options.shooting
     n = robot.n
     x0 = np.concatenate([np.asarray(q0, float), np.asarray(dq0, float)])
-    fns = IntervalFunctions(robot, so.interval, so.substeps, log=log)
+    fine = IntervalFunctions(robot, so.interval, so.substeps, log=log)
+    coarse = (IntervalFunctions(robot, so.interval, options.coarse_substeps,
+                                log=log)
+              if 0 < options.coarse_substeps < so.substeps else fine)
     limits = robot.torque_limits[robot.actuated]
     speed = options.max_joint_speed
     lo_v = np.full(n, -speed if speed > 0 else -np.inf)
-    attempts = []
-    if warm is not None:
-        attempts.append('search')
-    if warm is None or options.linear_fallback:
-        attempts.append('linear')
+    attempts = [g for g in options.guesses
+                if g == 'linear' or warm is not None]
     solves: List[ShootingResult] = []
     iteration = [0]
 
@@ -161,6 +175,14 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     def left():
         return max_time - (time.perf_counter() - t0)
 
+    def run(fns, x_end, gx, gu, lower, upper):
+        sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=so,
+                    lower=lower, upper=upper, should_stop=should_stop,
+                    progress=counted, max_time=left())
+        solves.append(sol)
+        return sol
+
+    free = np.concatenate([np.full(n, -np.inf), lo_v])
     last_msg = 'no solve ran'
     for source in attempts:
         if left() <= 0 or (should_stop and should_stop()):
@@ -173,51 +195,43 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
                                    unwound=False)
             gx, gu, N = linear_guess(robot, x0, q_end, options.linear_duration,
                                      so.interval)
+        # stage 1: unbounded, to the upright branch the guess arrives on
         x_end = np.concatenate([q_end, np.zeros(n)])
-        lower = np.concatenate([np.full(n, -np.inf), lo_v])
-        upper = -lower
-        first = solve(fns, x0, x_end, gx, gu, limits=limits, options=so,
-                      lower=lower, upper=upper, should_stop=should_stop,
-                      progress=counted, max_time=left())
-        solves.append(first)
-        if not first.converged:
-            last_msg = (f'from the {source} guess: IPOPT {first.status} '
-                        f'after {first.iterations} iterations')
-            if log:
-                log(f'refinement {last_msg}')
-            continue
-        best = first
-        if options.unwound and not _is_unwound(first.x[:, :n]):
+        lower, upper = free, -free
+        sol = run(coarse, x_end, gx, gu, lower, upper)
+        stage = 'the unbounded solve'
+        if sol.converged and options.unwound and not _is_unwound(
+                sol.x[:, :n], options.bound_margin):
+            # stage 2: clipped into the unwound bounds, solved again
             lo_q, hi_q = whirl_bounds(n)
-            q_end = upright_branch(first.x[-1, :n], unwound=True)
-            x_end = np.concatenate([q_end, np.zeros(n)])
-            gx = first.x.copy()
+            lo_q, hi_q = lo_q + options.bound_margin, hi_q - \
+                options.bound_margin
+            x_end = np.concatenate(
+                [upright_branch(sol.x[-1, :n], unwound=True), np.zeros(n)])
+            gx = sol.x.copy()
             gx[:, :n] = np.clip(gx[:, :n], lo_q, hi_q)
             lower = np.concatenate([lo_q, lo_v])
             upper = np.concatenate([hi_q, -lo_v])
-            second = solve(fns, x0, x_end, gx, first.u, limits=limits,
-                           options=so, lower=lower, upper=upper,
-                           should_stop=should_stop, progress=counted,
-                           max_time=left())
-            solves.append(second)
-            if not second.converged:
-                last_msg = (f'from the {source} guess: the unbounded solve '
-                            f'converged ({first.iterations} iterations) but '
-                            f'the unwound one did not: IPOPT '
-                            f'{second.status} after {second.iterations} '
-                            f'iterations')
-                if log:
-                    log(f'refinement {last_msg}')
-                continue
-            best = second
-        result = as_search_result(robot, best, search_options, stats)
+            sol = run(coarse, x_end, gx, sol.u, lower, upper)
+            stage = 'the unwound solve'
+        if sol.converged and coarse is not fine:
+            # stage 3: the same problem at the fine substeps, from there
+            sol = run(fine, x_end, sol.x, sol.u, lower, upper)
+            stage = 'the final solve at the fine substeps'
+        if not sol.converged:
+            last_msg = (f'from the {source} guess: {stage} ended with IPOPT '
+                        f'{sol.status} after {sol.iterations} iterations')
+            if log:
+                log(f'refinement {last_msg}')
+            continue
+        result = as_search_result(robot, sol, search_options, stats)
         return RefineResult(
             found=result.level >= LEVEL_BALANCED,
             message=(f'refined from the {source} guess to the upright at '
                      f'rest in {sum(s.iterations for s in solves)} IPOPT '
                      f'iterations, {time.perf_counter() - t0:.1f} s (cost '
-                     f'{best.cost:.2f} N^2 m^2 s, knot defects '
-                     f'{best.max_defect:.0e})'),
+                     f'{sol.cost:.2f} N^2 m^2 s, knot defects '
+                     f'{sol.max_defect:.0e})'),
             warm_start=source, solves=solves, result=result,
             time=time.perf_counter() - t0)
     if left() <= 0:
@@ -230,9 +244,9 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
                         time=time.perf_counter() - t0)
 
 
-def _is_unwound(q) -> bool:
+def _is_unwound(q, margin: float) -> bool:
     lo, hi = whirl_bounds(q.shape[1])
-    return bool(np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9))
+    return bool(np.all(q >= lo + margin) and np.all(q <= hi - margin))
 
 
 def as_search_result(robot: Robot, sol: ShootingResult,

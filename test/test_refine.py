@@ -1,0 +1,141 @@
+"""The refinement to the upright at rest: its dynamics against Pinocchio,
+its derivatives against CasADi's own, and small cases end to end. No
+rclpy. The compiled interval functions are cached in $TSPFL_CACHE_DIR
+(the first run compiles them: seconds for short chains)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from tspfl_planner import shooting
+from tspfl_planner.refine import (RefineOptions, linear_guess, refine,
+                                  upright_branch)
+from tspfl_planner.goals import LEVEL_BALANCED, upright_deviation
+from tspfl_sim import chain, chain_symbolic
+from tspfl_sim.dynamics import forward_dynamics, rk4_step
+from tspfl_sim.model import Robot
+
+
+def _robot(pattern, rng):
+    """Links of unequal mass, length, inertia and COM position."""
+    n = len(pattern)
+    lengths = rng.uniform(0.1, 0.5, n)
+    return Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, n),
+                              length=lengths,
+                              inertia=rng.uniform(0.01, 0.1, n),
+                              com_distance=lengths * rng.uniform(0.2, 0.8, n))
+
+
+@pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP', 'AAAAA'])
+def test_symbolic_acceleration_is_pinocchios(pattern):
+    rng = np.random.default_rng(11)
+    robot = _robot(pattern, rng)
+    p = chain.chain_params(robot)
+    n = robot.n
+    q, dq, tau = (ca.SX.sym(s, n) for s in ('q', 'dq', 'tau'))
+    f = ca.Function('a', [q, dq, tau], [chain_symbolic.accel(
+        q, dq, tau, p.inertia, p.beta, p.ggamma)])
+    for _ in range(20):
+        x = rng.uniform(-np.pi, np.pi, n)
+        v = rng.normal(0.0, 3.0, n)
+        t = robot.full_torque(rng.normal(0.0, 2.0, robot.actuated.size))
+        np.testing.assert_allclose(
+            np.asarray(f(x, v, t)).ravel(),
+            forward_dynamics(robot, x, v, t), rtol=0, atol=1e-9)
+
+
+def test_compiled_interval_is_rk4_and_pinocchio():
+    """F of the compiled library = chain.rk4_steps (the simulator's RK4)
+    to round-off, and within RK4's own error of Pinocchio's RK4 at 1 ms."""
+    rng = np.random.default_rng(12)
+    robot = _robot('PAA', rng)
+    fns = shooting.IntervalFunctions(robot, 0.02, 4)
+    p = chain.chain_params(robot)
+    for _ in range(10):
+        q = rng.uniform(-2.0, 2.0, 3)
+        dq = rng.normal(0.0, 2.0, 3)
+        u = rng.normal(0.0, 1.0, 2)
+        tau = robot.full_torque(u)
+        x = np.asarray(fns.F(np.concatenate([q, dq]), u)).ravel()
+        qs, dqs = chain.rk4_steps(p, q, dq, tau, 0.005, 4)
+        np.testing.assert_allclose(x, np.concatenate([qs, dqs]), rtol=0,
+                                   atol=1e-12)
+        qp, dqp = q.copy(), dq.copy()
+        for _ in range(20):
+            qp, dqp = rk4_step(robot, qp, dqp, tau, 0.001)
+        np.testing.assert_allclose(x, np.concatenate([qp, dqp]), rtol=0,
+                                   atol=5e-4)
+
+
+def test_assembled_derivatives_are_casadis(monkeypatch):
+    """The constraint Jacobian and the Lagrangian's Hessian the solver is
+    given (assembled from the compiled blocks) equal CasADi's automatic
+    derivatives of the same problem."""
+    rng = np.random.default_rng(13)
+    robot = _robot('PAA', rng)
+    opts = shooting.ShootingOptions()
+    fns = shooting.IntervalFunctions(robot, opts.interval, opts.substeps)
+    p = chain.chain_params(robot)
+    F_sym = fns._expressions(p, opts.interval, opts.substeps)[0]
+    captured = {}
+
+    def capture(name, plugin, nlp, solver_opts):
+        captured.update(nlp=nlp, opts=solver_opts)
+        raise RuntimeError('captured')
+    monkeypatch.setattr(shooting.ca, 'nlpsol', capture)
+    n, l, N = robot.n, robot.actuated.size, 5
+    nx, nz = 2 * n, 2 * n + l
+    with pytest.raises(RuntimeError, match='captured'):
+        shooting.solve(fns, np.zeros(nx), np.zeros(nx),
+                       np.zeros((N + 1, nx)), np.zeros((N, l)),
+                       limits=np.ones(l), options=opts)
+    nlp, solver_opts = captured['nlp'], captured['opts']
+    w = nlp['x']
+    Z = ca.reshape(w[:nz * N], nz, N)
+    g = ca.vec(F_sym.map(N)(Z[:nx, :], Z[nx:, :])
+               - ca.horzcat(Z[:nx, 1:], w[nz * N:]))
+    lam_f, lam_g = ca.MX.sym('lf'), ca.MX.sym('lg', nx * N)
+    lagrangian = lam_f * nlp['f'] + ca.dot(lam_g, g)
+    hess = ca.Function('h', [w, lam_f, lam_g],
+                       [ca.triu(ca.hessian(lagrangian, w)[0])])
+    jac = ca.Function('j', [w], [ca.jacobian(g, w)])
+    for _ in range(3):
+        wv = rng.normal(0.0, 0.7, w.shape[0])
+        lg = rng.normal(0.0, 1.0, nx * N)
+        H = solver_opts['hess_lag'].call([wv, ca.DM(0, 1), 0.7, lg])[0]
+        J = solver_opts['jac_g'].call([wv, ca.DM(0, 1)])[1]
+        np.testing.assert_allclose(H.full(), hess(wv, 0.7, lg).full(),
+                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(J.full(), jac(wv).full(), rtol=1e-9,
+                                   atol=1e-12)
+
+
+def test_upright_branches():
+    q = np.array([2 * np.pi + 3.0, 0.2, -6.0])
+    end = upright_branch(q, unwound=False)
+    theta = np.cumsum(end)
+    assert np.allclose(np.mod(theta - np.pi, 2 * np.pi), 0.0)
+    assert upright_deviation(end) < 1e-12
+    assert np.array_equal(upright_branch(q, unwound=True),
+                          [np.pi, 0.0, 0.0])
+    assert np.array_equal(upright_branch(-q, unwound=True),
+                          [-np.pi, 0.0, 0.0])
+
+
+def test_options_refused_by_name():
+    for kw, name in (({'guesses': ('magic',)}, 'refine.guesses'),
+                     ({'bound_margin': 2.0}, 'refine.bound_margin'),
+                     ({'linear_duration': 0.01}, 'refine.linear_duration'),
+                     ({'max_joint_speed': -1.0}, 'refine.max_joint_speed')):
+        with pytest.raises(ValueError, match=name):
+            RefineOptions(**kw).validate()
+    with pytest.raises(ValueError, match='refine.substeps'):
+        shooting.ShootingOptions(substeps=0).validate()
+
+
+def test_linear_guess_runs_from_start_to_end():
+    robot = Robot.from_pattern('PA')
+    x0 = np.zeros(4)
+    gx, gu, N = linear_guess(robot, x0, np.array([np.pi, 0.0]), 2.0, 0.02)
+    assert N == 100 and gx.shape == (101, 4) and gu.shape == (100, 1)
+    assert np.allclose(gx[0, :2], 0) and np.allclose(gx[-1, :2], [np.pi, 0])
