@@ -114,15 +114,22 @@ def attach_feedback(robot: Robot, plan, options: BalanceOptions, *,
 
 def check_balanced(robot: Robot, plan, *, physics_step: float,
                    control_period: float, hold_time: float,
-                   goal, record: bool = False) -> BalanceReport:
-    """Check (b): the plan tracked with its own gains, then held."""
+                   goal, record: bool = False, plant: Optional[Robot] = None,
+                   start_offset=None) -> BalanceReport:
+    """Check (b): the plan tracked with its own gains, then held.
+
+    ``plant`` (default ``robot``): the robot simulated, e.g. with other
+    masses, while the laws keep ``robot``'s plan and gains (the controller
+    not told); ``start_offset`` (n) rad added to the plan's start."""
     traj, hold = plan.trajectory, plan.hold
     law = TorqueFeedbackLaw(robot)
     holder = HoldLaw(robot, hold.position, hold.gain, hold.region)
-    chain = chain_params(robot)
+    chain = chain_params(plant if plant is not None else robot)
     com = make_task_space('com_polar')
     r_straight = robot.straight_com_radius()
     q, dq = traj.q[0].copy(), traj.dq[0].copy()
+    if start_offset is not None:
+        q = q + np.asarray(start_offset, dtype=float)
     per = max(1, int(round(control_period / physics_step)))
     total = int(round((plan.duration + hold_time) / physics_step))
     winding = np.abs(q)

@@ -123,6 +123,7 @@ REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
     'rate_weight': 's^2/rad^2, cost weight of the absolute link rates',
     'tolerance': "IPOPT's convergence tolerance",
     'max_iterations': 'IPOPT iterations per solve',
+    'threads': "threads evaluating the intervals' derivatives",
     'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
                'the base within +-2 pi (the COM rises once)',
     'linear_duration': 's, horizon of the straight-line guess',

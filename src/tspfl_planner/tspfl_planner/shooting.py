@@ -57,6 +57,7 @@ class ShootingOptions:
     rate_weight: float = 1e-3     # s^2/rad^2 weight of |theta'|^2 in the cost
     tolerance: float = 1e-5       # IPOPT tol
     max_iterations: int = 600     # IPOPT iterations per solve
+    threads: int = 2              # threads evaluating the intervals' blocks
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
@@ -73,6 +74,9 @@ class ShootingOptions:
             if not (math.isfinite(x) and x >= 0):
                 raise ValueError(f'refine.{name}: must be finite and >= 0, '
                                  f'got {x}')
+        if not (isinstance(self.threads, int) and 1 <= self.threads <= 64):
+            raise ValueError(f'refine.threads: must be an integer in 1..64, '
+                             f'got {self.threads!r}')
         if not (isinstance(self.max_iterations, int)
                 and self.max_iterations >= 1):
             raise ValueError(f'refine.max_iterations: must be >= 1, got '
@@ -240,7 +244,10 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
                            (nx * k + np.arange(nx)).ravel()])
     cols = np.concatenate([(nz * k + cx).ravel(), (nz * k + cu).ravel(),
                            (nz * (k + 1) + np.arange(nx)).ravel()])
-    Jx, Ju = fns.jac_F.map(N)(Xk, Uk, ca.MX(nx, N))
+    def mapped(fn):
+        return (fn.map(N, 'thread', options.threads) if options.threads > 1
+                else fn.map(N))
+    Jx, Ju = mapped(fns.jac_F)(Xk, Uk, ca.MX(nx, N))
     values = ca.vertcat(ca.vec(Jx), ca.vec(Ju), -ca.DM.ones(nx * N))
     order = np.lexsort((rows, cols))           # column-major nonzeros
     jac = ca.MX(ca.Sparsity.triplet(nx * N, nw, rows[order].tolist(),
@@ -259,7 +266,7 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     C = (nz * k + hr).ravel()
     # the mapped output's nonzeros: block by block, each in its own
     # column-major order (R, C above enumerate them so)
-    blocks = fns.HF.map(N)(Xk, Uk, ca.reshape(lam_g, nx, N))
+    blocks = mapped(fns.HF)(Xk, Uk, ca.reshape(lam_g, nx, N))
     order = np.lexsort((R, C))
     H = ca.MX(ca.Sparsity.triplet(nw, nw, R[order].tolist(),
                                   C[order].tolist()),
