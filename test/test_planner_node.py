@@ -134,3 +134,31 @@ def test_second_request_while_planning_is_refused(launch):
     assert first.wait(timeout=240.0) == 1, first.describe()
     assert 'ERROR_TIMEOUT' in first.output() and 'timed out' in first.output()
     assert planner.is_running()
+
+
+def test_balanced_plan_over_dds(launch, tmp_path):
+    """Goal level 4 for the Acrobot over the service: a verified plan that
+    ends upright at rest, with its hold; a request for level 4 whose budget
+    is too short gets a clear answer and the node serves the next one."""
+    planner = start_planner(launch, *FAST_ROBOT,
+                            '-p', 'refine.guesses:=[linear]')
+    short = client(launch, '--seed', '1', '--goal-level', '4',
+                   '--max-planning-time', '0.5', name='short')
+    assert short.wait(timeout=300.0) == 1, short.describe()
+    assert re.search(r'ERROR_(TIMEOUT|NO_PLAN)', short.output())
+    assert 'refinement failed' in short.output(), short.output()
+    out = tmp_path / 'plan.json'
+    c = client(launch, '--seed', '1', '--goal-level', '4', '--save',
+               str(out))
+    rc = c.wait(timeout=600.0)
+    text = c.output()
+    assert rc == 0, c.describe() + planner.describe()
+    assert 'success: True (ERROR_NONE)' in text
+    assert 'goal level reached: 4' in text
+    plan = json.loads(out.read_text())
+    assert plan['statistics']['goal_level_reached'] == 4
+    last = plan['positions'][-1]
+    assert abs(math.remainder(last[0] - math.pi, 2 * math.pi)) < 1e-6
+    assert abs(math.remainder(last[1], 2 * math.pi)) < 1e-6
+    assert max(abs(v) for v in plan['velocities'][-1]) < 1e-6
+    assert all(e[0] == 0.0 and abs(e[1]) <= 2.0 for e in plan['effort'])

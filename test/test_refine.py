@@ -139,3 +139,52 @@ def test_linear_guess_runs_from_start_to_end():
     gx, gu, N = linear_guess(robot, x0, np.array([np.pi, 0.0]), 2.0, 0.02)
     assert N == 100 and gx.shape == (101, 4) and gu.shape == (100, 1)
     assert np.allclose(gx[0, :2], 0) and np.allclose(gx[-1, :2], [np.pi, 0])
+
+
+def _acrobot_balanced(**kw):
+    from tspfl_planner.balanced import BalanceOptions
+    from tspfl_planner.goals import GoalSpec
+    from tspfl_planner.planning import plan_swing_up
+    from tspfl_planner.search import SearchOptions
+    robot = Robot.from_pattern('PA')
+    opts = SearchOptions().with_overrides(
+        task='theta_com', action_half_width=(1.5,), depth_limit=200,
+        goal=GoalSpec(level=LEVEL_BALANCED), **kw)
+    balance = BalanceOptions(refine=RefineOptions(guesses=('linear',)))
+    return robot, plan_swing_up(robot, np.zeros(2), np.zeros(2), opts,
+                                seed=1, balance=balance)
+
+
+def test_acrobot_balanced_plan_end_to_end():
+    """Level 4 for the Acrobot: a plan that ends upright at rest, passes
+    the segment check at 1 ms, stays within the torque limits with the
+    passive torque exactly 0, never whirls, and check (b) holds the chain
+    upright for 10 s after it."""
+    robot, out = _acrobot_balanced()
+    assert out.success, out.message
+    assert out.level == LEVEL_BALANCED
+    plan = out.plan
+    tr = plan.trajectory
+    assert upright_deviation(tr.q[-1]) < 1e-6
+    assert np.max(np.abs(tr.dq[-1])) < 1e-6
+    assert out.segments.ok and out.segments.max_error < 5e-3
+    assert np.all(tr.tau[:, robot.passive] == 0.0)
+    assert np.all(np.abs(tr.tau) <= robot.torque_limits + 1e-12)
+    assert np.all(np.abs(tr.q[:, 1]) <= np.pi)          # unwound
+    assert np.all(np.abs(tr.q[:, 0]) <= 2 * np.pi)
+    cl = out.closed_loop
+    assert cl.level == LEVEL_BALANCED and cl.hold_duration >= 9.99
+    assert cl.final_deviation < 1e-3
+    assert np.all(cl.max_torque <= robot.torque_limits + 1e-12)
+    assert cl.max_torque[robot.passive[0]] == 0.0
+    assert plan.feedback_kind == 'joint_torque'
+    assert plan.hold.gain.shape == (1, 4)
+    assert tr.feedback_gains.shape[1:] == (1, 4)
+
+
+def test_balanced_request_with_too_short_a_budget_says_so():
+    from tspfl_planner.planning import ERROR_NO_PLAN, ERROR_TIMEOUT
+    _, out = _acrobot_balanced(max_time=0.5)
+    assert not out.success
+    assert out.code in (ERROR_TIMEOUT, ERROR_NO_PLAN)
+    assert 'refinement failed' in out.message or 'budget' in out.message

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import array
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -11,6 +10,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from tspfl_msgs.msg import (PlannerStatistics, PlanVerification, SwingUpPlan,
                             TaskSpacePoint)
 
+from tspfl_controller.plan_msgs import fill_feedback, fill_hold
 from tspfl_planner import kernels
 from tspfl_planner.balanced import com_angle_range
 from tspfl_planner.planning import PlanOutcome
@@ -55,17 +55,13 @@ def plan_to_msg(robot, outcome: PlanOutcome, *, seed: int, header,
             y=tr.y[k].tolist(), y_dot=tr.dy[k].tolist(),
             y_ddot=tr.ddy[k].tolist(), time_from_start=stamp))
     if tr.feedback_gains is not None:
-        msg.feedback_period = float(tr.feedback_period)
-        # (an array.array is taken as is; a list is checked value by value)
-        msg.feedback_gains = array.array('d', tr.feedback_gains.ravel())
-        msg.feedback_kind = (SwingUpPlan.FEEDBACK_JOINT_TORQUE
-                             if plan.feedback_kind == 'joint_torque'
-                             else SwingUpPlan.FEEDBACK_TASK_ACCELERATION)
+        fill_feedback(msg, SwingUpPlan.FEEDBACK_JOINT_TORQUE
+                      if plan.feedback_kind == 'joint_torque'
+                      else SwingUpPlan.FEEDBACK_TASK_ACCELERATION,
+                      tr.feedback_gains, float(tr.feedback_period))
     if plan.hold is not None:
-        msg.hold_position = plan.hold.position.tolist()
-        msg.hold_gain = array.array('d', np.ravel(plan.hold.gain))
-        msg.hold_period = float(plan.hold.period)
-        msg.hold_region = float(plan.hold.region)
+        h = plan.hold
+        fill_hold(msg, h.position, h.gain, h.period, h.region)
     p = kernels.chain_params(robot)
     yq, _, _, _ = kernels.point_polar_batch(p, res.q[-1:], res.dq[-1:], 'com',
                                             ('angle', 'radius'))
