@@ -132,10 +132,12 @@ def test_a_plan_with_a_malformed_hold_gain_is_refused(launch, probe):
     assert all(ns(m.header.stamp) == 0 for m in states)
 
 
-def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe):
+@pytest.mark.parametrize('replan', [False, True])
+def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe, replan):
     """Started 0.3 rad off the upright the short plan cannot bring the
     Acrobot into a 0.2 rad region: at the plan's end the controller says
-    it left the hold's region and commands zero torque (re-planning off)."""
+    it left the hold's region and commands zero torque. With re-planning
+    on it also asks for a plan (no planner runs here: it says so)."""
     from balance_plans import upright_plan_msg
     from sensor_msgs.msg import JointState
     from tspfl_msgs.msg import ControllerState, SwingUpPlan
@@ -150,7 +152,8 @@ def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe):
     probe.wait_for(lambda: states, 60, "the simulator's first state",
                    on_timeout=sim.describe)
     ctl = launch.command(node_argv('tspfl_controller', 'controller_node',
-                                   'controller', 'replan.enabled:=false',
+                                   'controller',
+                                   f'replan.enabled:={str(replan).lower()}',
                                    config=CONFIG), name='controller')
 
     def logs():
@@ -173,3 +176,5 @@ def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe):
                if ns(m.header.stamp) > ns(safe.header.stamp))
     out = ctl.output()
     assert out.count('zero torque: left the hold region') == 1, out
+    asked = 'would re-plan (left the hold region' in out
+    assert asked == replan, out

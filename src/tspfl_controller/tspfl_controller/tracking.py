@@ -71,7 +71,7 @@ class Reference:
     dq: np.ndarray
     ddq: np.ndarray
     tau: np.ndarray
-    K: Optional[np.ndarray] = None   # (p, 2n) the plan's feedback gain, if any
+    K: Optional[np.ndarray] = None   # the plan's feedback gain, if any: (p, 2n) on v, or (l, 2n) on the actuated torques (balance.TorqueFeedbackLaw)
 
 
 @dataclass
@@ -79,7 +79,9 @@ class ReferenceTrajectory:
     """A sampled plan to track: times (k,) s; task y, y', y'' (k, p); joints
     q, q', q'' (k, n); torque tau (k, n) held from t[i] to t[i+1]; optional
     feedback gains (j, p, 2n), gain i held from i * feedback_period s
-    (units: those of y'' per rad and per rad/s)."""
+    (units: those of y'' per rad and per rad/s), or, for plans with
+    joint-torque feedback, (j, l, 2n) in N m per rad and per rad/s (at()
+    returns gain i as it is, whatever its rows)."""
     t: np.ndarray
     y: np.ndarray
     dy: np.ndarray
