@@ -35,8 +35,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from tspfl_controller.task_space import (PointPolar, TaskSpace,
-                                         frozen_instance, make_task_space)
+from tspfl_controller.task_space import (TaskSpace, frozen_instance,
+                                         make_task_space)
 from tspfl_controller.tracking import (Reference, ReferenceTrajectory,
                                        TrackingOutput, feedback_gain_count)
 from tspfl_sim.chain import ChainParams, chain_params, rk4_steps
