@@ -58,6 +58,11 @@ class ShootingOptions:
     tolerance: float = 1e-5       # IPOPT tol
     max_iterations: int = 600     # IPOPT iterations per solve
     threads: int = 2              # threads evaluating the intervals' blocks
+    #: stop at the first iterate whose knot defects are all below this
+    #: (rad, rad/s): a trajectory that satisfies the dynamics, the bounds
+    #: and the end is what the plan needs; IPOPT's optimality test often
+    #: takes hundreds of iterations more on these problems (0: off)
+    feasible_tolerance: float = 1e-9
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
@@ -69,7 +74,7 @@ class ShootingOptions:
         if not (0.0 <= self.torque_margin < 1.0):
             raise ValueError(f'refine.torque_margin: must be in [0, 1), got '
                              f'{self.torque_margin}')
-        for name in ('rate_weight', 'tolerance'):
+        for name in ('rate_weight', 'tolerance', 'feasible_tolerance'):
             x = getattr(self, name)
             if not (math.isfinite(x) and x >= 0):
                 raise ValueError(f'refine.{name}: must be finite and >= 0, '
@@ -292,7 +297,7 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
                        ['x', 'p', 'lam_f', 'lam_g'], ['hess_gamma_x_x'])
 
     t_start = time.perf_counter()
-    state = {'iter': 0}
+    state = {'iter': 0, 'feasible': False}
 
     class Monitor(ca.Callback):
         def __init__(self):
@@ -323,15 +328,18 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
 
         def eval(self, arg):
             state['iter'] += 1
+            names = ca.nlpsol_out()
+            gv = np.asarray(arg[names.index('g')]).ravel()
+            violation = float(np.max(np.abs(gv))) if gv.size else 0.0
             if progress is not None:
-                names = ca.nlpsol_out()
-                gv = np.asarray(arg[names.index('g')]).ravel()
-                progress(state['iter'], float(np.max(np.abs(gv)))
-                         if gv.size else 0.0,
+                progress(state['iter'], violation,
                          float(arg[names.index('f')]))
+            if violation < options.feasible_tolerance and state['iter'] > 1:
+                state['feasible'] = True
+                return [1]       # IPOPT stops: User_Requested_Stop
             if (should_stop is not None and should_stop()) or \
                     time.perf_counter() - t_start > max_time:
-                return [1]       # IPOPT stops: User_Requested_Stop
+                return [1]
             return [0]
 
     monitor = Monitor()
@@ -367,8 +375,11 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     u = zk[:, nx:]
     defect = float(np.max(np.abs(np.asarray(sol['g'])))) if N else 0.0
     status = str(stats.get('return_status', 'unknown'))
+    converged = bool(stats.get('success', False))
+    if state['feasible'] and defect < max(options.feasible_tolerance, 1e-12):
+        converged, status = True, 'Feasible_Point_Found'
     return ShootingResult(
-        converged=bool(stats.get('success', False)), status=status,
+        converged=converged, status=status,
         iterations=int(stats.get('iter_count', state['iter'])),
         cost=float(sol['f']), max_defect=defect,
         time=time.perf_counter() - t_start,
