@@ -3,7 +3,9 @@
 Input: the /joint_states the simulator published (t, q, q', effort) and, for
 the tracking error, the reference y_d the controller reported per stamp
 (/controller_state). Everything about the motion (goal levels, theta_com,
-r_com, winding, torques) is computed from the simulator's own messages.
+r_com, winding, torques, the balance at the upright) is computed from the
+simulator's own messages; the balance metrics are those of
+:mod:`tspfl_bringup.balance_metrics`, shared with tspfl_review.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from tspfl_bringup.balance_metrics import (BalanceMetrics, balance_metrics,
+                                           format_balance)
 from tspfl_controller.task_space import make_task_space, task_error
 from tspfl_planner import kernels
 from tspfl_planner.goals import LEVEL_NAMES, GoalSpec, goal_levels, wrap
@@ -57,6 +61,10 @@ class RunSummary:
     saturated_share: float = 0.0          # of the sim's samples at a limit
     wall_time: float = 0.0                # s, the execution part
     real_time_factor: float = 0.0         # sim s per wall s while executing
+    # upright deviation (max over links of |theta_i - pi|), arrival, time
+    # upright, final rates, the COM's unwound angle range, max |q_i| (i >= 2);
+    # times in s after the start, like time_reached
+    balance: BalanceMetrics = field(default_factory=BalanceMetrics)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -113,6 +121,9 @@ def summarize_motion(robot: Robot, goal: GoalSpec, t, q, dq, effort, *,
     A = robot.actuated
     at_limit = np.abs(effort[:, A]) >= limits[A] * (1 - 1e-9)
     s.saturated_share = float(np.mean(np.any(at_limit, axis=1)))
+    s.balance = balance_metrics(
+        t - t_start, q, dq, theta,
+        plan_end=s.plan_duration if s.plan_duration > 0 else None)
     return s
 
 
@@ -193,4 +204,6 @@ def format_summary(s: RunSummary) -> str:
                                                  s.rms_task_error))
             or 'n/a') + ' (y_d - y, y from the simulator)',
     ]
+    lines += format_balance(s.balance)
     return '\n'.join(lines)
+
