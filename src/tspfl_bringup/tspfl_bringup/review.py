@@ -8,10 +8,18 @@ BAG: a bag directory written by tspfl_record (or by ``ros2 bag record -s
 mcap``), or a bare ``.mcap`` file; any rosbag2 MCAP bag with a
 sensor_msgs/JointState topic will do. Prints, per bag: topics, types,
 counts, rates and duration; the plan's statistics (/plan); the swing-up
-outcome (did theta_com reach vertical, when, the final error); max |torque|
-per joint against its limit; the RMS task-space tracking error the
-controller reported (/controller_state). Writes to DIR (default:
-``<first bag>_review`` next to it):
+outcome (did theta_com reach vertical, when, the final error); the balance
+at the upright (when every link arrived within 0.02 rad of upright and
+stayed to the end, how long it stayed, the final deviation and rates, the
+COM's unwound angle range, max |q_i| for i >= 2:
+:mod:`tspfl_bringup.balance_metrics`, the same numbers as the bringup's
+summary); max |torque| per joint against its limit; the RMS task-space
+tracking error the controller reported (/controller_state); and checks of
+the recorded /joint_states that need nothing but the model: the passive
+effort exactly 0 on every sample, |effort| within the limits, and the
+dynamics consistent (each sample integrated with the recorded effort held
+to the next one, Pinocchio's RK4 at 1 ms, against the next sample).
+Writes to DIR (default: ``<first bag>_review`` next to it):
 
 - ``theta_com.png``: theta_com over time, every bag overlaid (the paper's
   Fig. 4);
@@ -20,6 +28,8 @@ controller reported (/controller_state). Writes to DIR (default:
 - ``torques.png``: the torque applied per actuated joint (/joint_states
   effort) and commanded (/effort_command), with the limits;
 - ``poses.png``: a strip of poses of the chain over the run (Fig. 6);
+- ``upright_deviation.png``: max over links of |theta_i - pi| over time (log
+  scale), with the plan's end and the arrival upright marked;
 - ``swing_up.gif``: the motion, animated (Pillow);
 - ``summary.txt`` and ``summary.json``: the printed summary.
 
@@ -55,14 +65,17 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from tspfl_bringup.bag_reader import Bag, BagReadError, read_bag
+from tspfl_bringup.balance_metrics import (BalanceMetrics, balance_metrics,
+                                           dynamics_consistency,
+                                           effort_checks, format_balance)
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CONTROLLER_STATE = 'tspfl_msgs/msg/ControllerState'
 PLAN = 'tspfl_msgs/msg/SwingUpPlan'
 STRING = 'std_msgs/msg/String'
-MODE_TRACKING, MODE_HOLDING = 1, 2
+MODE_TRACKING, MODE_HOLDING, MODE_BALANCING = 1, 2, 4
 FIGURES = ('theta_com.png', 'task_tracking.png', 'torques.png', 'poses.png',
-           'swing_up.gif')
+           'upright_deviation.png', 'swing_up.gif')
 
 
 class ReviewError(ValueError):
@@ -105,6 +118,8 @@ class Run:
     cs_units: List[str] = field(default_factory=list)
     plans: list = field(default_factory=list)
     repeated: int = 0                # joint states dropped as a repeated stamp
+    plan_end: Optional[float] = None         # s, end of the last plan tracked
+    balancing_start: Optional[float] = None  # s, first MODE_BALANCING report
 
 
 # -- loading --------------------------------------------------------------------
@@ -222,6 +237,7 @@ def load_run(path, args) -> Run:
     # controller state
     cs, cs_names, cs_units = {}, [], []
     cs_msgs = []
+    plan_end = balancing_start = None
     for t in bag.of_type(CONTROLLER_STATE):
         cs_msgs += [m for _, m in t.messages]
     t0, t0_source = float(t_abs[0]), 'the first joint state'
@@ -233,6 +249,17 @@ def load_run(path, args) -> Run:
             t0 = _stamp(m.header) - (m.plan_time.sec
                                      + 1e-9 * m.plan_time.nanosec)
             t0_source = 'the start of tracking (/controller_state)'
+        if tracking and plans:
+            m = tracking[-1]      # the last plan tracked: the last on /plan
+            pts = plans[-1].joint_trajectory.points
+            if pts:
+                start = _stamp(m.header) - (m.plan_time.sec
+                                            + 1e-9 * m.plan_time.nanosec)
+                plan_end = start + pts[-1].time_from_start.sec \
+                    + 1e-9 * pts[-1].time_from_start.nanosec - t0
+        balancing = [m for m in cs_msgs if m.mode == MODE_BALANCING]
+        if balancing:
+            balancing_start = _stamp(balancing[0].header) - t0
         ref = [m for m in cs_msgs if len(m.y_desired)]
         if ref:
             cs_names = list(ref[-1].task_coordinate_names)
@@ -250,7 +277,8 @@ def load_run(path, args) -> Run:
               effort=effort, t0=t0, t0_source=t0_source, stamps=use_stamps,
               robot=robot, robot_source=robot_source, cs=cs,
               cs_names=cs_names, cs_units=cs_units, plans=plans,
-              repeated=repeated)
+              repeated=repeated, plan_end=plan_end,
+              balancing_start=balancing_start)
     if robot is not None:
         run.torque_limits = np.array(robot.torque_limits, float)
     elif plans and len(plans[-1].torque_limits) == q.shape[1]:
@@ -369,6 +397,12 @@ def summarize(run: Run, tolerance: float) -> dict:
         tq['within_limits'] = bool(np.all(np.nan_to_num(applied)
                                           <= limits + 1e-9))
     s['torque'] = tq
+    # the balance at the upright, and the checks of the recorded joint states
+    s['balance'] = balance_metrics(
+        run.t, run.q, np.nan_to_num(run.dq), run.theta,
+        plan_end=run.plan_end).to_dict()
+    s['balance']['balancing_start'] = run.balancing_start
+    s['checks'] = check_joint_states(run)
     # tracking error as the controller reported it
     if run.cs:
         mode = run.cs['mode']
@@ -386,6 +420,30 @@ def summarize(run: Run, tolerance: float) -> dict:
     else:
         s['tracking'] = None
     return s
+
+
+def check_joint_states(run: Run) -> dict:
+    """The recorded /joint_states checked on their own: passive effort
+    exactly 0, |effort| within the limits, the dynamics consistent (needs
+    the model, velocities and efforts)."""
+    out = {'effort': None, 'dynamics': None, 'dynamics_skipped': ''}
+    if run.robot is not None:
+        passive, limits = run.robot.passive, run.robot.torque_limits
+    elif run.torque_limits is not None:
+        limits = run.torque_limits
+        passive = np.flatnonzero(limits == 0)
+    else:
+        limits = passive = None
+    if limits is not None:
+        out['effort'] = effort_checks(run.effort, passive, limits).to_dict()
+    if run.robot is None:
+        out['dynamics_skipped'] = 'no robot model'
+    elif not (np.all(np.isfinite(run.dq)) and np.all(np.isfinite(run.effort))):
+        out['dynamics_skipped'] = 'joint states without velocity or effort'
+    else:
+        out['dynamics'] = dynamics_consistency(run.robot, run.t, run.q, run.dq,
+                                               run.effort).to_dict()
+    return out
 
 
 def _plan_summary(p) -> dict:
@@ -479,6 +537,14 @@ def format_summary(s: dict) -> str:
         parts.append(txt)
     L.append('max |torque| applied/limit N m: ' + ', '.join(parts)
              + ('' if tq.get('within_limits', True) else '  BEYOND A LIMIT'))
+    if s.get('balance') is not None:
+        b = dict(s['balance'])
+        bal = b.pop('balancing_start', None)
+        L += format_balance(BalanceMetrics(**b))
+        if bal is not None:
+            L.append(f'  the controller balanced (MODE_BALANCING) from t = '
+                     f'{bal:.3f} s')
+    L += format_checks(s.get('checks'))
     tr = s['tracking']
     if tr:
         L.append('RMS tracking error (y_d - y, /controller_state, while '
@@ -490,6 +556,42 @@ def format_summary(s: dict) -> str:
     else:
         L.append('RMS tracking error: no /controller_state in the bag')
     return '\n'.join(L)
+
+
+def format_checks(c) -> List[str]:
+    if not c:
+        return []
+    L = []
+    e = c.get('effort')
+    if e is None:
+        L.append('check effort:   n/a (no torque limits known)')
+    else:
+        L.append('check effort:   passive effort '
+                 + ('exactly 0 on every sample' if e['passive_zero'] else
+                    f'NOT ZERO (max {e["passive_max"]:.3g} N m)')
+                 + '; |effort| '
+                 + ('within the limits' if e['within_limits'] else
+                    'BEYOND A LIMIT')
+                 + f' (largest {100 * e["worst_ratio"]:.0f}% of a limit, '
+                 f'{e["samples"]} samples)')
+    d = c.get('dynamics')
+    if d is None:
+        L.append(f'check dynamics: n/a ({c.get("dynamics_skipped") or "?"})')
+    else:
+        other = (f', {d["other_periods"]} at another spacing'
+                 if d['other_periods'] else '')
+        L.append(f'check dynamics: '
+                 + ('consistent' if d['consistent'] else 'NOT CONSISTENT')
+                 + f': {d["intervals"]} intervals of '
+                 f'{1e3 * d["period"]:g} ms{other} integrated with the '
+                 f'recorded effort (Pinocchio RK4, {1e3 * d["step"]:g} ms): '
+                 f'largest mismatch {d["max_position_error"]:.2g} rad, '
+                 f'{d["max_velocity_error"]:.2g} rad/s (tolerance '
+                 f'{d["tolerance"]:g})'
+                 + ('' if d['consistent'] else
+                    f'; {d["failing_intervals"]} intervals beyond it, the '
+                    f'worst from t = {_f(d["worst_time"])} s'))
+    return L
 
 
 # -- figures --------------------------------------------------------------------
@@ -595,6 +697,40 @@ def fig_torques(run: Run, path: Path) -> bool:
     axes[0, 0].legend(fontsize=7, loc='upper right')
     axes[0, 0].set_title(f'{run.name}: joint torques; dashed: limits')
     axes[-1, 0].set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return True
+
+
+def fig_upright(run: Run, path: Path) -> bool:
+    """max over links of |theta_i - pi| over time, log scale, with the
+    tolerance, the plan's end and the arrival marked."""
+    if run.t.size == 0:
+        return False
+    from tspfl_bringup.balance_metrics import upright_deviation
+    plt = _plt()
+    dev = upright_deviation(run.q)
+    m = balance_metrics(run.t, run.q, np.nan_to_num(run.dq), None,
+                        plan_end=run.plan_end)
+    fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=100)
+    ax.semilogy(run.t, np.maximum(dev, 1e-16), 'C0', lw=1.0,
+                label=r'max$_i$ $|\theta_i - \pi|$')
+    ax.axhline(m.tolerance, color='g', ls='--', lw=0.8,
+               label=f'{m.tolerance:g} rad')
+    if run.plan_end is not None:
+        ax.axvline(run.plan_end, color='k', ls=':', lw=1.2,
+                   label=f"the plan's end ({run.plan_end:.2f} s)")
+    if m.arrived:
+        ax.axvline(m.time_arrived, color='r', ls='--', lw=1.0,
+                   label=f'arrived ({m.time_arrived:.2f} s; '
+                         f'{m.time_upright:.1f} s upright)')
+    ax.set_xlabel('t [s] (sim time from the start of tracking)')
+    ax.set_ylabel('deviation from upright [rad]')
+    ax.set_title(f'{run.name}: upright deviation (absolute link angles '
+                 r'$\theta_i$)')
+    ax.grid(alpha=0.3, which='both')
+    ax.legend(fontsize=7, loc='best')
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -770,7 +906,8 @@ def main(argv=None) -> int:
             prefix = f'{run.name}_' if len(runs) > 1 else ''
             for name, fn in (('task_tracking.png', fig_task),
                              ('torques.png', fig_torques),
-                             ('poses.png', fig_poses)):
+                             ('poses.png', fig_poses),
+                             ('upright_deviation.png', fig_upright)):
                 if fn(run, out / (prefix + name)):
                     written.append(out / (prefix + name))
             if not args.no_gif and write_gif(
