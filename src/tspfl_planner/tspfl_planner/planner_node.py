@@ -29,13 +29,13 @@ from tspfl_planner import kernels
 from tspfl_planner.balanced import BalanceOptions
 from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
-from tspfl_planner.goals import GoalSpec
+from tspfl_planner.goals import LEVEL_BALANCED, GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
-from tspfl_planner.shooting import ShootingOptions
+from tspfl_planner.shooting import IntervalFunctions, ShootingOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import run_node
@@ -124,6 +124,9 @@ REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
     'tolerance': "IPOPT's convergence tolerance",
     'max_iterations': 'IPOPT iterations per solve',
     'threads': "threads evaluating the intervals' derivatives",
+    'feasible_tolerance': 'rad and rad/s: a solve stops at the first '
+                          'iterate whose knot defects are all below this '
+                          '(0 = run IPOPT to its own optimality test)',
     'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
                'the base within +-2 pi (the COM rises once)',
     'linear_duration': 's, horizon of the straight-line guess',
@@ -246,6 +249,14 @@ class PlannerNode(Node):
                                duration=0.01, substeps=1)
         kernels.forward_dynamics_batch(self.chain, np.zeros((1, n)),
                                        np.zeros((1, n)), tau)
+        opts, _ = self._defaults()
+        if opts.goal.level >= LEVEL_BALANCED:
+            # the refinement's compiled functions (built once per robot)
+            refine = self._balance_options().refine
+            for substeps in {refine.shooting.substeps,
+                             refine.coarse_substeps}:
+                IntervalFunctions(self.robot, refine.shooting.interval,
+                                  substeps, log=self.get_logger().info)
 
     def options_for(self, req):
         """(q0, dq0, SearchOptions, seed, VerifyOptions) for a request, or

@@ -62,7 +62,7 @@ class ShootingOptions:
     #: (rad, rad/s): a trajectory that satisfies the dynamics, the bounds
     #: and the end is what the plan needs; IPOPT's optimality test often
     #: takes hundreds of iterations more on these problems (0: off)
-    feasible_tolerance: float = 1e-9
+    feasible_tolerance: float = 1e-6
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
