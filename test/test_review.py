@@ -11,7 +11,9 @@ time, 3 s of tracking) with ``--bag``. Then:
   number from its first to the last (no gap) and the stamps are contiguous
   at the simulator's period;
 - tspfl_review writes every figure (non-blank images of sensible size) and
-  its summary numbers equal those computed here from the decoded messages.
+  its summary numbers equal those computed here from the decoded messages;
+  its checks of the recorded /joint_states (passive effort, limits,
+  dynamics consistency) pass.
 """
 
 from __future__ import annotations
@@ -125,7 +127,8 @@ def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
                           capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 'Traceback' not in proc.stderr and 'WARNING' not in proc.stdout, proc.stdout
-    for name in ('theta_com.png', 'task_tracking.png', 'torques.png', 'poses.png'):
+    for name in ('theta_com.png', 'task_tracking.png', 'torques.png', 'poses.png',
+                 'upright_deviation.png'):
         assert _figure_ok(out / name) == 1
     assert _figure_ok(out / 'swing_up.gif') > 10
     s = json.loads((out / 'summary.json').read_text())
@@ -173,6 +176,14 @@ def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
         assert got['nodes_simulated'] == p.statistics.nodes_simulated
         assert got['seed'] == p.seed
     assert 'swing-up: theta_com' in proc.stdout
+    # the recorded joint states checked on their own (1 ms publish period)
+    checks = s['checks']
+    assert checks['effort']['passive_zero'] and checks['effort']['within_limits']
+    d = checks['dynamics']
+    assert d['consistent'] and d['period'] == pytest.approx(PERIOD_NS * 1e-9)
+    assert d['intervals'] == len(stamps) - 1 and d['other_periods'] == 0
+    assert s['balance']['max_joint_winding'] == pytest.approx(
+        np.abs(np.array([js[t].position for t in stamps])[:, 1:]).max())
 
 
 def test_review_overlays_bags_and_refuses_bad_input(real_run, tmp_path):
