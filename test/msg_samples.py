@@ -33,7 +33,10 @@ def _values(seed: int, k: int, n: int, scale: float = 1.0) -> list[float]:
     return [scale * ((seed % 7) + 1 + 0.125 * (k + 1) + 0.5 * (i + 1)) for i in range(n)]
 
 
-def make_plan(seed: int = 1, start_position=None) -> SwingUpPlan:
+def make_plan(seed: int = 1, start_position=None,
+              balanced: bool = False) -> SwingUpPlan:
+    """A plan with every field set; ``balanced``: a goal-level-4 plan
+    (joint-torque gains and a hold), else a task-acceleration one."""
     n = len(PATTERN)
     points = []
     task_points = []
@@ -55,7 +58,8 @@ def make_plan(seed: int = 1, start_position=None) -> SwingUpPlan:
             y_ddot=_values(seed, k, 2, 3.0),
             time_from_start=_duration(1.25 + 0.5 * k)))
     header = Header(stamp=Time(sec=1000 + seed, nanosec=250_000_000), frame_id='pivot')
-    return SwingUpPlan(
+    l = PATTERN.count('A')
+    plan = SwingUpPlan(
         header=header,
         joint_pattern=PATTERN,
         joint_names=list(JOINTS),
@@ -83,7 +87,13 @@ def make_plan(seed: int = 1, start_position=None) -> SwingUpPlan:
             final_energy_error=-0.25,
             goal_level_reached=SwingUpPlan.GOAL_LEVEL_COM_UPRIGHT,
             joint_winding=_values(seed, 9, n, 0.5),
-            max_joint_winding=_values(seed, 10, n, 0.75)),
+            max_joint_winding=_values(seed, 10, n, 0.75),
+            com_angle_range=3.5,
+            refine_warm_start='search',
+            refine_iterations=140,
+            refine_time=33.5,
+            refine_cost=7.25,
+            refine_max_defect=1e-10),
         verification=PlanVerification(
             performed=True,
             integration_step=0.001,
@@ -93,8 +103,21 @@ def make_plan(seed: int = 1, start_position=None) -> SwingUpPlan:
             max_torque_ratio=0.875,
             closed_loop_ok=True,
             closed_loop_goal_level=SwingUpPlan.GOAL_LEVEL_COM_UPRIGHT,
-            message='closed loop reached level 1, not the requested 2'),
+            message='closed loop reached level 1, not the requested 2',
+            hold_duration=10.0,
+            final_deviation=1e-9),
     )
+    if balanced:
+        # two l x 2n joint-torque gains, and the hold of the upright
+        plan.feedback_kind = SwingUpPlan.FEEDBACK_JOINT_TORQUE
+        plan.feedback_gains = _values(seed, 11, 2 * l * 2 * n, 1.5)
+        plan.hold_position = [math.pi] + [0.0] * (n - 1)
+        plan.hold_position[1] = 2 * math.pi
+        plan.hold_gain = _values(seed, 13, l * 2 * n, 2.5)
+        plan.hold_period = 0.002
+        plan.hold_region = 0.3
+        plan.goal_level_requested = SwingUpPlan.GOAL_LEVEL_BALANCED
+    return plan
 
 
 def make_request(seed: int = 1) -> PlanSwingUp.Request:
@@ -114,9 +137,11 @@ def make_request(seed: int = 1) -> PlanSwingUp.Request:
     )
 
 
-def make_response(request: PlanSwingUp.Request) -> PlanSwingUp.Response:
+def make_response(request: PlanSwingUp.Request,
+                  balanced: bool = False) -> PlanSwingUp.Response:
     """What the trivial test server answers to a valid request (a failure with a plan attached)."""
-    plan = make_plan(request.seed, start_position=request.start_position)
+    plan = make_plan(request.seed, start_position=request.start_position,
+                     balanced=balanced)
     return PlanSwingUp.Response(
         success=False,
         error_code=PlanSwingUp.Response.ERROR_CLOSED_LOOP_FAILED,

@@ -71,8 +71,9 @@ def test_error_codes_are_distinct():
 SAMPLES = {
     'PlanSwingUp.Request': (lambda: make_request(seed=3), frozenset()),
     # a failure answer with the plan attached; success is false there
-    'PlanSwingUp.Response': (lambda: make_response(make_request(seed=3)), frozenset({'success'})),
-    'SwingUpPlan': (lambda: make_plan(seed=4), frozenset()),
+    'PlanSwingUp.Response': (lambda: make_response(make_request(seed=3), balanced=True),
+                             frozenset({'success'})),
+    'SwingUpPlan': (lambda: make_plan(seed=4, balanced=True), frozenset()),
     'ControllerState': (lambda: make_controller_state(seed=2), frozenset()),
 }
 
