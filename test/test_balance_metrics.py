@@ -220,3 +220,23 @@ def test_the_run_summary_carries_the_balance():
     text = format_summary(s)
     assert 'balance:        arrived upright' in text
     assert "the plan ends at t = 1.500 s" in text and 'unwound:' in text
+
+
+def test_the_reviews_check_lines_say_pass_and_fail():
+    from tspfl_bringup.review import format_checks
+    robot, t, q, dq, e = simulator_tape('PA', periods=50)
+    good = {'effort': effort_checks(e, robot.passive, robot.torque_limits).to_dict(),
+            'dynamics': dynamics_consistency(robot, t, q, dq, e).to_dict()}
+    text = '\n'.join(format_checks(good))
+    assert 'passive effort exactly 0 on every sample' in text
+    assert 'within the limits' in text and 'check dynamics: consistent' in text
+    e[10, 0] = 1e-9
+    dq[20, 1] += 1e-3
+    bad = {'effort': effort_checks(e, robot.passive, robot.torque_limits).to_dict(),
+           'dynamics': dynamics_consistency(robot, t, q, dq, e).to_dict()}
+    text = '\n'.join(format_checks(bad))
+    assert 'passive effort NOT ZERO' in text and 'NOT CONSISTENT' in text
+    assert '2 intervals beyond it' in text
+    none = '\n'.join(format_checks({'effort': None, 'dynamics': None,
+                                    'dynamics_skipped': 'no robot model'}))
+    assert 'check dynamics: n/a (no robot model)' in none

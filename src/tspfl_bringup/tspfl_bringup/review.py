@@ -399,7 +399,7 @@ def summarize(run: Run, tolerance: float) -> dict:
     s['torque'] = tq
     # the balance at the upright, and the checks of the recorded joint states
     s['balance'] = balance_metrics(
-        run.t, run.q, np.nan_to_num(run.dq), run.theta,
+        run.t, run.q, run.dq, run.theta,
         plan_end=run.plan_end).to_dict()
     s['balance']['balancing_start'] = run.balancing_start
     s['checks'] = check_joint_states(run)
@@ -711,7 +711,7 @@ def fig_upright(run: Run, path: Path) -> bool:
     from tspfl_bringup.balance_metrics import upright_deviation
     plt = _plt()
     dev = upright_deviation(run.q)
-    m = balance_metrics(run.t, run.q, np.nan_to_num(run.dq), None,
+    m = balance_metrics(run.t, run.q, run.dq, None,
                         plan_end=run.plan_end)
     fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=100)
     ax.semilogy(run.t, np.maximum(dev, 1e-16), 'C0', lw=1.0,
