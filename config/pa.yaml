@@ -57,7 +57,7 @@ planner:
     search.evaluation: lazy               # 'all' (the paper's: every child simulated and goal-tested) or 'lazy' (only the children Algorithm 2 could keep)
     search.goal_weight: 0.0               # metric weight of COM angle and r_com near the goal energy
     search.internal_weight: 0.0           # metric weight of (E - E_com) / E_goal: the links' motion about the COM
-    goal.level: 1                     # goal level searched for by default: 1, 2 or 3
+    goal.level: 1                     # goal level planned for by default: 1, 2, 3 or 4 (balanced)
     goal.theta_tolerance: 0.1         # rad, |theta_com - pi| accepted as upright
     goal.radius_fraction: 0.8         # of the straight chain r_com, least accepted r_com
     goal.straight_tolerance: 0.3      # rad, |q_i| (i >= 2) accepted as straight (level 3)
@@ -78,6 +78,12 @@ planner:
     feedback.dq_weight: 1.0           # s^2/rad^2, LQR cost of joint-rate error
     feedback.torque_weight: 1.0       # 1/(N m)^2, LQR cost of the torque the feedback adds
     feedback.regularization: 1.0e-06  # LQR cost of the task acceleration itself
+    # goal level 4 (balanced): the refinement to the upright at rest
+    # (docs/planner.md). The straight-line guess first: the search's plans
+    # wind their joints, and from them the unwound solve did not converge.
+    refine.guesses: [linear, search]  # warm starts tried in order
+    refine.linear_duration: 8.0       # s, horizon of the straight-line guess
+    balance.hold_time: 10.0           # s of balancing after the plan in the closed-loop check
 
 sim:
   ros__parameters:

@@ -43,6 +43,10 @@ class RefineOptions:
     #: it found one) and 'linear' (a straight line to the upright)
     guesses: tuple = ('search', 'linear')
     max_joint_speed: float = 0.0     # rad/s bound on every |q_i'| (0: none)
+    #: knot defects (rad, rad/s) at which the first solves stop: they only
+    #: warm-start the next one (the last solve stops at
+    #: shooting.feasible_tolerance)
+    stage_tolerance: float = 1e-3
     coarse_substeps: int = 2         # RK4 steps per interval of the first
     #                                  solves (cheaper); the last solve
     #                                  uses shooting.substeps
@@ -59,6 +63,10 @@ class RefineOptions:
         if not self.guesses or set(self.guesses) - {'search', 'linear'}:
             raise ValueError(f"refine.guesses: need one or more of 'search' "
                              f"and 'linear', got {list(self.guesses)}")
+        if not (math.isfinite(self.stage_tolerance)
+                and self.stage_tolerance > 0):
+            raise ValueError(f'refine.stage_tolerance: must be > 0, got '
+                             f'{self.stage_tolerance}')
         if not (math.isfinite(self.bound_margin)
                 and 0 <= self.bound_margin < 1.0):
             raise ValueError(f'refine.bound_margin: must be in [0, 1) rad, '
@@ -175,8 +183,11 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     def left():
         return max_time - (time.perf_counter() - t0)
 
-    def run(fns, x_end, gx, gu, lower, upper):
-        sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=so,
+    def run(fns, x_end, gx, gu, lower, upper, final=False):
+        stage = so if final else replace(
+            so, feasible_tolerance=max(so.feasible_tolerance,
+                                       options.stage_tolerance))
+        sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=stage,
                     lower=lower, upper=upper, should_stop=should_stop,
                     progress=counted, max_time=left())
         solves.append(sol)
@@ -214,9 +225,10 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
             upper = np.concatenate([hi_q, -lo_v])
             sol = run(coarse, x_end, gx, sol.u, lower, upper)
             stage = 'the unwound solve'
-        if sol.converged and coarse is not fine:
+        if sol.converged and (coarse is not fine
+                              or sol.max_defect > so.feasible_tolerance):
             # stage 3: the same problem at the fine substeps, from there
-            sol = run(fine, x_end, sol.x, sol.u, lower, upper)
+            sol = run(fine, x_end, sol.x, sol.u, lower, upper, final=True)
             stage = 'the final solve at the fine substeps'
         if not sol.converged:
             last_msg = (f'from the {source} guess: {stage} ended with IPOPT '
