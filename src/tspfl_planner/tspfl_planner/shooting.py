@@ -62,7 +62,8 @@ class ShootingOptions:
     #: (rad, rad/s): a trajectory that satisfies the dynamics, the bounds
     #: and the end is what the plan needs; IPOPT's optimality test often
     #: takes hundreds of iterations more on these problems (0: off)
-    feasible_tolerance: float = 1e-6
+    feasible_tolerance: float = 1e-5
+    mu_strategy: str = 'monotone'  # IPOPT's barrier update: or 'adaptive'
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
@@ -79,6 +80,9 @@ class ShootingOptions:
             if not (math.isfinite(x) and x >= 0):
                 raise ValueError(f'refine.{name}: must be finite and >= 0, '
                                  f'got {x}')
+        if self.mu_strategy not in ('monotone', 'adaptive'):
+            raise ValueError(f"refine.mu_strategy: 'monotone' or 'adaptive', "
+                             f"got {self.mu_strategy!r}")
         if not (isinstance(self.threads, int) and 1 <= self.threads <= 64):
             raise ValueError(f'refine.threads: must be an integer in 1..64, '
                              f'got {self.threads!r}')
@@ -351,6 +355,7 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
         'ipopt.acceptable_tol': 1e-3, 'ipopt.acceptable_iter': 5,
         'ipopt.acceptable_constr_viol_tol': 1e-8,
         'ipopt.max_iter': options.max_iterations,
+        'ipopt.mu_strategy': options.mu_strategy,
         'ipopt.print_level': 0, 'ipopt.sb': 'yes'})
     lim = (1.0 - options.torque_margin) * np.asarray(limits, dtype=float)
     lb = np.full((N, nz), -np.inf)
