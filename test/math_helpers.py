@@ -21,6 +21,18 @@ import pinocchio as pin
 PATTERNS = ('PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA')
 
 
+def random_robot(pattern, rng):
+    """A chain of the pattern with links of unequal mass, length, inertia
+    and COM position."""
+    from tspfl_sim.model import Robot
+    n = len(pattern)
+    lengths = rng.uniform(0.1, 0.5, n)
+    return Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, n),
+                              length=lengths,
+                              inertia=rng.uniform(0.01, 0.1, n),
+                              com_distance=lengths * rng.uniform(0.2, 0.8, n))
+
+
 def random_state(rng, n, speed=3.0):
     """q uniform on (-pi, pi], q' normal with ``speed`` rad/s spread."""
     return rng.uniform(-np.pi, np.pi, n), rng.normal(0.0, speed, n)

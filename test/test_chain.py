@@ -4,6 +4,8 @@ Pinocchio. No rclpy."""
 import numpy as np
 import pytest
 
+from math_helpers import random_robot
+
 from tspfl_sim.chain import chain_params, dynamics, rk4_steps
 from tspfl_sim.dynamics import rk4_step, split_dynamics
 from tspfl_sim.model import Robot
@@ -11,20 +13,10 @@ from tspfl_sim.model import Robot
 PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
 
 
-def _robot(pattern, rng):
-    """Links of unequal mass, length, inertia and COM position."""
-    n = len(pattern)
-    lengths = rng.uniform(0.1, 0.5, n)
-    return Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, n),
-                              length=lengths,
-                              inertia=rng.uniform(0.01, 0.1, n),
-                              com_distance=lengths * rng.uniform(0.2, 0.8, n))
-
-
 @pytest.mark.parametrize('pattern', PATTERNS)
 def test_mass_matrix_and_bias_match_pinocchio(pattern):
     rng = np.random.default_rng(3)
-    robot = _robot(pattern, rng)
+    robot = random_robot(pattern, rng)
     p = chain_params(robot)
     for _ in range(30):
         q = rng.uniform(-np.pi, np.pi, robot.n)
@@ -41,7 +33,7 @@ def test_rk4_steps_follow_pinocchio_rk4(pattern):
     controller does) stay on Pinocchio's RK4 to round-off; the inputs are
     not changed, and k steps in one call are k calls of one step."""
     rng = np.random.default_rng(4)
-    robot = _robot(pattern, rng)
+    robot = random_robot(pattern, rng)
     p = chain_params(robot)
     q = rng.uniform(-1.0, 1.0, robot.n)
     dq = rng.normal(0.0, 1.0, robot.n)

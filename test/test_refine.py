@@ -7,6 +7,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from math_helpers import random_robot
+
 from tspfl_planner import shooting
 from tspfl_planner.refine import (RefineOptions, linear_guess, refine,
                                   upright_branch)
@@ -16,20 +18,10 @@ from tspfl_sim.dynamics import forward_dynamics, rk4_step
 from tspfl_sim.model import Robot
 
 
-def _robot(pattern, rng):
-    """Links of unequal mass, length, inertia and COM position."""
-    n = len(pattern)
-    lengths = rng.uniform(0.1, 0.5, n)
-    return Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, n),
-                              length=lengths,
-                              inertia=rng.uniform(0.01, 0.1, n),
-                              com_distance=lengths * rng.uniform(0.2, 0.8, n))
-
-
 @pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP', 'AAAAA'])
 def test_symbolic_acceleration_is_pinocchios(pattern):
     rng = np.random.default_rng(11)
-    robot = _robot(pattern, rng)
+    robot = random_robot(pattern, rng)
     p = chain.chain_params(robot)
     n = robot.n
     q, dq, tau = (ca.SX.sym(s, n) for s in ('q', 'dq', 'tau'))
@@ -48,7 +40,7 @@ def test_compiled_interval_is_rk4_and_pinocchio():
     """F of the compiled library = chain.rk4_steps (the simulator's RK4)
     to round-off, and within RK4's own error of Pinocchio's RK4 at 1 ms."""
     rng = np.random.default_rng(12)
-    robot = _robot('PAA', rng)
+    robot = random_robot('PAA', rng)
     fns = shooting.IntervalFunctions(robot, 0.02, 4)
     p = chain.chain_params(robot)
     for _ in range(10):
@@ -72,7 +64,7 @@ def test_assembled_derivatives_are_casadis(monkeypatch):
     given (assembled from the compiled blocks) equal CasADi's automatic
     derivatives of the same problem."""
     rng = np.random.default_rng(13)
-    robot = _robot('PAA', rng)
+    robot = random_robot('PAA', rng)
     opts = shooting.ShootingOptions()
     fns = shooting.IntervalFunctions(robot, opts.interval, opts.substeps)
     p = chain.chain_params(robot)
