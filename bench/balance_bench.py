@@ -40,10 +40,14 @@ OFFSETS = (0.01, 0.05)  # rad added to every joint of the start
 MASS_ERRORS = (-0.01, 0.01, 0.05)
 
 
-def search_options(pattern: str) -> SearchOptions:
+def planner_params(pattern: str) -> dict:
     cfg = yaml.safe_load((ROOT / 'config' / f'{pattern.lower()}.yaml')
                          .read_text())
-    params = cfg['planner']['ros__parameters']
+    return cfg['planner']['ros__parameters']
+
+
+def search_options(pattern: str) -> SearchOptions:
+    params = planner_params(pattern)
     search = {k.split('.', 1)[1]: v for k, v in params.items()
               if k.startswith('search.')}
     if 'action_half_width' in search:
@@ -75,16 +79,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--robots', default='PAAAA')
     ap.add_argument('--seeds', default='1-10')
-    ap.add_argument('--guesses', default='search,linear',
-                    help="warm starts in order: 'search', 'linear'")
+    ap.add_argument('--guesses', default='',
+                    help="warm starts in order, 'search' and 'linear' "
+                         "(default: refine.guesses of the robot's config)")
     ap.add_argument('--max-time', type=float, default=900.0,
                     help='s, budget of one request')
     args = ap.parse_args(argv)
-    balance = BalanceOptions(refine=RefineOptions(
-        guesses=tuple(args.guesses.split(','))))
     verify = VerifyOptions()
     rows, robust = [], []
     for pattern in args.robots.split(','):
+        guesses = (args.guesses.split(',') if args.guesses else
+                   planner_params(pattern).get('refine.guesses',
+                                               ['search', 'linear']))
+        balance = BalanceOptions(refine=RefineOptions(guesses=tuple(guesses)))
         robot = Robot.from_pattern(pattern)
         opts = search_options(pattern).with_overrides(max_time=args.max_time)
         z = np.zeros(robot.n)
