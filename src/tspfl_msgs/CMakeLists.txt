@@ -7,7 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 
-# Every interface of the package; tests import each one found in msg/ and srv/.
+# Every interface of the package; tests import each one found in msg/, srv/ and action/.
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TaskSpacePoint.msg"
   "msg/TaskSpaceTrajectory.msg"
@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SimulatorStatus.msg"
   "srv/PlanSwingUp.srv"
   "srv/ResetSimulation.srv"
+  "action/PlanSwingUp.action"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
 )
 

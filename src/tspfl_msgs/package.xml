@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>
     Interfaces of tspfl (task-space partial feedback linearization for
-    underactuated planar N-link pendula): the /plan_swing_up service, the
+    underactuated planar N-link pendula): the /plan_swing_up service and action, the
     swing-up plan with its joint-space and task-space trajectories and planner
     statistics, and the controller state.
   </description>
@@ -18,6 +18,8 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>trajectory_msgs</depend>
+  <!-- the /plan_swing_up action -->
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

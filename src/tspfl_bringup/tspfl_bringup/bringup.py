@@ -6,7 +6,8 @@
 Starts the simulator, the planner and the controller as separate processes,
 each with ``--ros-args --params-file config/<robot>.yaml`` (what
 ``ros2 run <pkg> <node> --ros-args --params-file ...`` does on a full ROS 2
-install), requests a swing-up plan over /plan_swing_up from the simulator's
+install), requests a swing-up plan over the /plan_swing_up action (its progress
+shown while it plans; Ctrl-C cancels it) from the simulator's
 current state, lets the controller execute it, stops every process (also on
 Ctrl-C: SIGINT to each process group, then SIGKILL) and prints a summary
 computed from what the simulator published on /joint_states.

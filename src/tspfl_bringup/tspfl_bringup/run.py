@@ -1,8 +1,11 @@
-"""The bringup's ROS side: wait for the nodes, request the plan, record what
-the simulator publishes while the controller executes it."""
+"""The bringup's ROS side: wait for the nodes, request the plan (the
+/plan_swing_up action: its progress shown as it plans, the goal cancelled
+on Ctrl-C), record what the simulator publishes while the controller
+executes it."""
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -15,12 +18,13 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
-from tspfl_msgs.srv import PlanSwingUp
 
 from tspfl_bringup.summary import (RunSummary, rms_tracking_error,
                                    summarize_motion)
 from tspfl_controller.plan_msgs import seconds
 from tspfl_planner.goals import GoalSpec
+from tspfl_planner.plan_action import Goal, PlanGoal
+from tspfl_planner.progress_display import ProgressDisplay
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 
@@ -77,7 +81,7 @@ class ClosedLoopRun:
                                       self.on_controller_state, reliable)
         self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
                                       latched)
-        self.client = self.node.create_client(PlanSwingUp, 'plan_swing_up')
+        self.plan_goal = PlanGoal(self.node, 'plan_swing_up')
         self.pattern = self.robot.pattern
 
     # -- recording --------------------------------------------------------------
@@ -140,10 +144,10 @@ class ClosedLoopRun:
                         a.startup_timeout, 'the simulator (/joint_states)')
         self.spin_until(lambda: self.controller_seen, a.startup_timeout,
                         'the controller (/controller_state)')
-        self.spin_until(self.client.service_is_ready, a.startup_timeout,
+        self.spin_until(self.plan_goal.server_is_ready, a.startup_timeout,
                         'the planner (/plan_swing_up)')
         self.wait_for_recorder()
-        req = PlanSwingUp.Request()
+        req = Goal()
         state = self.latest_state
         idx = [list(state.name).index(n) for n in self.robot.joint_names]
         req.start_position = [state.position[i] for i in idx]
@@ -154,10 +158,8 @@ class ClosedLoopRun:
         print(f'tspfl_bringup: requesting a plan (seed {a.seed}) from q = '
               f'{np.round(req.start_position, 3).tolist()} ...', flush=True)
         t0 = time.monotonic()
-        future = self.client.call_async(req)
-        self.spin_until(future.done, a.timeout, 'the plan')
+        self.resp = self.request_plan(req, a.timeout)
         self.call_time = time.monotonic() - t0
-        self.resp = future.result()
         resp = self.resp
         print(f'tspfl_bringup: planner answered after {self.call_time:.1f} s:'
               f' {resp.message}', flush=True)
@@ -179,6 +181,38 @@ class ClosedLoopRun:
         self.spin_until(finished, a.timeout, 'the end of the run')
         self.wall_time = time.monotonic() - self.wall_start
         return self.summary()
+
+    def request_plan(self, goal, timeout: float):
+        """The action's result for ``goal``, its progress on stdout
+        meanwhile. On an interrupt (Ctrl-C) or a timeout the goal is
+        cancelled before the exception goes on."""
+        display = ProgressDisplay(sys.stdout, prefix='tspfl_bringup: ')
+
+        def spin_once():
+            self.check_children()
+            self.executor.spin_once(timeout_sec=0.05)
+        try:
+            outcome = self.plan_goal.run(goal, spin_once, timeout=timeout,
+                                         on_progress=display.update)
+        except BaseException as exc:
+            display.finish()
+            planner = [c for c in self.children if c.name == 'planner']
+            if planner and planner[0].running():
+                print('tspfl_bringup: cancelling the plan request ...',
+                      flush=True)
+                done = self.plan_goal.cancel(
+                    lambda: self.executor.spin_once(timeout_sec=0.05),
+                    timeout=5.0)
+                if done is not None:
+                    print(f'tspfl_bringup: plan request {done.status_name}',
+                          flush=True)
+            if isinstance(exc, TimeoutError):
+                from tspfl_bringup.bringup import StartupError
+                raise StartupError(f'timed out after {timeout:.0f} s '
+                                   f'waiting for the plan') from None
+            raise
+        display.finish()
+        return outcome.result
 
     def wait_for_recorder(self, timeout: float = 20.0) -> None:
         """Until the recorder holds a /joint_states message: the simulator

@@ -1,22 +1,34 @@
-"""plan_client: call /plan_swing_up from the command line (what
-``ros2 service call /plan_swing_up tspfl_msgs/srv/PlanSwingUp ...`` does on a
-full ROS install), print the outcome and statistics, optionally save the plan.
+"""plan_client: plan a swing-up over /plan_swing_up from the command line
+(what ``ros2 action send_goal --feedback /plan_swing_up
+tspfl_msgs/action/PlanSwingUp ...`` does on a full ROS install): shows the
+planner's progress while it works, prints the outcome and statistics,
+optionally saves the plan. Ctrl-C cancels the goal.
 
     plan_client --seed 3 --max-planning-time 30 --goal-level 1 --save plan.json
+
+Progress is one updating line on a terminal, plain lines in a pipe or a
+file (``--quiet``: none). ``--service NAME`` calls the service of that name
+instead (no progress, no cancel). Exit code: 0 for a verified plan, 1 for
+any other answer, 3 when the planner is not available, 4 without an answer
+within --timeout, 130 when cancelled with Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from tspfl_msgs.srv import PlanSwingUp
 
-ERROR_NAMES = {getattr(PlanSwingUp.Response, k): k for k in
-               dir(PlanSwingUp.Response) if k.startswith('ERROR_')}
+from tspfl_planner.plan_action import (ERROR_NAMES, PlanGoal,
+                                       goal_from_request, spin_until)
+from tspfl_planner.progress_display import ProgressDisplay
 
 
 def floats(text: str):
@@ -107,7 +119,13 @@ def summary(resp) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--service', default='/plan_swing_up')
+    ap.add_argument('--action', default='/plan_swing_up',
+                    help='name of the planning action')
+    ap.add_argument('--service', default='',
+                    help='call the planning service of this name instead of '
+                         'the action (no progress, no cancel)')
+    ap.add_argument('--quiet', action='store_true',
+                    help='no progress while planning')
     ap.add_argument('--start-position', default='',
                     help='rad, relative joint angles, e.g. "0.1 0 0 0 0" '
                          '(empty: hanging at rest)')
@@ -124,37 +142,97 @@ def main(argv=None):
                         help='override (0: node parameter)')
     ap.add_argument('--save', default='', help='write the plan as JSON here')
     ap.add_argument('--timeout', type=float, default=300.0,
-                    help='s to wait for the service and its answer')
+                    help='s to wait for the planner and its answer')
     args, ros_args = ap.parse_known_args(argv)
     try:
         req = build_request(args)
     except ValueError as exc:
         ap.error(str(exc))
-    rclpy.init(args=ros_args)
+    # Ctrl-C (and SIGTERM) raise KeyboardInterrupt here, with the context
+    # still up: the goal can then be cancelled
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     node = Node('plan_client')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+
+    def spin_once():
+        executor.spin_once(timeout_sec=0.05)
     try:
-        client = node.create_client(PlanSwingUp, args.service)
-        if not client.wait_for_service(timeout_sec=min(args.timeout, 30.0)):
-            print(f'plan_client: {args.service} is not available',
-                  file=sys.stderr)
-            return 3
-        future = client.call_async(req)
-        rclpy.spin_until_future_complete(node, future,
-                                         timeout_sec=args.timeout)
-        if not future.done():
-            print(f'plan_client: no answer within {args.timeout} s',
-                  file=sys.stderr)
-            return 4
-        resp = future.result()
+        if args.service:
+            resp = _call_service(node, spin_once, req, args)
+        else:
+            resp = _run_goal(node, spin_once, req, args)
+        if isinstance(resp, int):
+            return resp
         print(summary(resp), flush=True)
         if args.save and resp.plan.joint_trajectory.points:
             with open(args.save, 'w', encoding='utf-8') as f:
                 json.dump(plan_to_dict(resp.plan), f)
             print(f'plan saved to {args.save}')
         return 0 if resp.success else 1
+    except KeyboardInterrupt:
+        print('plan_client: interrupted', file=sys.stderr, flush=True)
+        return 130
     finally:
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _wait_ready(spin_once, ready, name, timeout) -> bool:
+    if spin_until(spin_once, ready, min(timeout, 30.0)):
+        return True
+    print(f'plan_client: {name} is not available', file=sys.stderr)
+    return False
+
+
+def _call_service(node, spin_once, req, args):
+    client = node.create_client(PlanSwingUp, args.service)
+    if not _wait_ready(spin_once, client.service_is_ready, args.service,
+                       args.timeout):
+        return 3
+    future = client.call_async(req)
+    if not spin_until(spin_once, future.done, args.timeout):
+        print(f'plan_client: no answer within {args.timeout} s',
+              file=sys.stderr)
+        return 4
+    return future.result()
+
+
+def _run_goal(node, spin_once, req, args):
+    """The action's result (or an exit code), progress shown meanwhile;
+    Ctrl-C cancels the goal and answers its (cancelled) result."""
+    goal = PlanGoal(node, args.action)
+    if not _wait_ready(spin_once, goal.server_is_ready, args.action,
+                       args.timeout):
+        return 3
+    display = ProgressDisplay(sys.stdout, prefix='progress: ')
+    show = None if args.quiet else display.update
+    try:
+        outcome = goal.run(goal_from_request(req), spin_once,
+                           timeout=args.timeout, on_progress=show)
+    except KeyboardInterrupt:
+        display.finish()
+        print('plan_client: Ctrl-C: cancelling the goal ...', flush=True)
+        outcome = goal.cancel(spin_once)
+        if outcome is None:
+            print('plan_client: the planner did not confirm the cancel',
+                  file=sys.stderr)
+            return 130
+        print(f'plan_client: goal {outcome.status_name}', flush=True)
+        print(summary(outcome.result), flush=True)
+        return 130
+    except TimeoutError as exc:
+        display.finish()
+        goal.cancel(spin_once, timeout=5.0)
+        print(f'plan_client: {exc}', file=sys.stderr)
+        return 4
+    display.finish()
+    if outcome.accepted:
+        print(f'goal {outcome.status_name} ({goal.feedback_count} feedback '
+              f'messages)', flush=True)
+    return outcome.result
 
 
 if __name__ == '__main__':

@@ -1,11 +1,18 @@
-"""The planner node: serves /plan_swing_up and publishes verified plans on
-/plan (transient-local).
+"""The planner node: serves /plan_swing_up, as a service and as an action
+(tspfl_msgs/action/PlanSwingUp: the same request, with progress feedback
+and cancel), and publishes verified plans on /plan (transient-local).
 
-Planning takes seconds, so the service runs in its own reentrant callback
-group on a multi-threaded executor: parameter services and other callbacks
-keep being answered, and a second request while one runs is refused at once
-with ERROR_BUSY (it would otherwise wait without a word). The batch kernels
-release the GIL.
+Both run the same code (``_answer``). Planning takes seconds, so they run in
+a reentrant callback group on a multi-threaded executor: parameter
+services, cancel requests and other callbacks keep being answered, and a
+second request while one runs is refused at once (the service answers
+ERROR_BUSY, the action rejects the goal; it would otherwise wait without a
+word). The batch kernels release the GIL.
+
+The action sends feedback every ``FEEDBACK_PERIOD`` s (``progress.
+ProgressRelay``); a cancelled goal stops the search within a batch of
+children, answers CANCELED (ERROR_CANCELED) and frees the node for the next
+request.
 """
 
 from __future__ import annotations
@@ -16,11 +23,13 @@ from dataclasses import fields
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
+from tspfl_msgs.action import PlanSwingUp as PlanSwingUpAction
 from tspfl_msgs.msg import SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
@@ -32,10 +41,15 @@ from tspfl_planner.goals import GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
+from tspfl_planner.progress import ProgressRelay
+from tspfl_planner.progress_msgs import progress_to_feedback
 from tspfl_planner.search import SearchOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import run_node
+
+#: s between two feedback messages of the action (4 Hz)
+FEEDBACK_PERIOD = 0.25
 
 #: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
 NODE_DEFAULTS = SearchOptions(max_time=60.0)
@@ -142,12 +156,20 @@ class PlannerNode(Node):
             SwingUpPlan, 'plan',
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        reliability=ReliabilityPolicy.RELIABLE))
-        self.service = self.create_service(
-            PlanSwingUp, 'plan_swing_up', self.on_request,
-            callback_group=ReentrantCallbackGroup())
-        # check the parameters now, so a bad config fails at start-up
+        # check the parameters now, so a bad config fails at start-up, and
+        # compile before serving: a request is answered as fast as the next
         self._defaults()
         self._warm_up()
+        group = ReentrantCallbackGroup()
+        self.service = self.create_service(
+            PlanSwingUp, 'plan_swing_up', self.on_request,
+            callback_group=group)
+        # (the action's topics and services are plan_swing_up/_action/*:
+        # no clash with the service's name)
+        self.action = ActionServer(
+            self, PlanSwingUpAction, 'plan_swing_up', self.on_goal_execute,
+            goal_callback=self.on_goal, cancel_callback=self.on_cancel,
+            callback_group=group)
         self.get_logger().info(
             f'planning swing-ups for {self.robot.pattern} on /plan_swing_up')
 
@@ -230,6 +252,7 @@ class PlannerNode(Node):
         seed = int(req.seed) or int(self.get_parameter('seed').value)
         return q0, dq0, opts, seed, verify
 
+    # -- the service ---------------------------------------------------------
     def on_request(self, req, resp):
         if not self._busy.acquire(blocking=False):
             resp.success = False
@@ -238,17 +261,67 @@ class PlannerNode(Node):
                             'again when it is answered')
             return resp
         try:
-            return self._plan(req, resp)
-        except Exception as exc:  # keep serving whatever happened
-            self.get_logger().error(f'planning failed: {exc!r}')
-            resp.success = False
-            resp.error_code = ERROR_INTERNAL
-            resp.message = f'internal error: {exc!r}'
-            return resp
+            return self._answer(req, resp, lambda: self._stopping)
         finally:
             self._busy.release()
 
-    def _plan(self, req, resp):
+    # -- the action ----------------------------------------------------------
+    def on_goal(self, goal):
+        """Accept a goal only when no other request is being planned (the
+        node stays busy from here to the end of the goal's execution)."""
+        if not self._busy.acquire(blocking=False):
+            self.get_logger().warning(
+                'refused a goal: busy, another swing-up is being planned')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def on_cancel(self, goal_handle):
+        return CancelResponse.ACCEPT
+
+    def on_goal_execute(self, goal_handle):
+        try:
+            result = PlanSwingUpAction.Result()
+
+            def cancelled():
+                return self._stopping or goal_handle.is_cancel_requested
+
+            relay = ProgressRelay(
+                lambda p: goal_handle.publish_feedback(
+                    progress_to_feedback(p)), period=FEEDBACK_PERIOD)
+            with relay.running():
+                self._answer(goal_handle.request, result, cancelled, relay)
+            if goal_handle.is_cancel_requested and not result.success:
+                result.error_code = PlanSwingUpAction.Result.ERROR_CANCELED
+                result.message = (f'cancelled after '
+                                  f'{relay.clock() - relay.start:.2f} s: '
+                                  f'{result.message}')
+                self.get_logger().info(result.message)
+                goal_handle.canceled()
+            elif result.success:
+                # (a cancel that came after the plan was ready: the plan
+                # is answered all the same)
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+            return result
+        finally:
+            self._busy.release()
+
+    # -- both ------------------------------------------------------------------
+    def _answer(self, req, out, should_stop, progress=None):
+        """Plan for a service request or an action goal (the same fields)
+        and fill ``out``, a service response or an action result (the same
+        fields); returns ``out``."""
+        try:
+            return self._plan(req, out, should_stop, progress)
+        except Exception as exc:  # keep serving whatever happened
+            self.get_logger().error(f'planning failed: {exc!r}')
+            out.success = False
+            out.error_code = ERROR_INTERNAL
+            out.message = f'internal error: {exc!r}'
+            return out
+
+    def _plan(self, req, resp, should_stop, progress):
         try:
             q0, dq0, opts, seed, verify = self.options_for(req)
         except ValueError as exc:
@@ -263,8 +336,8 @@ class PlannerNode(Node):
         attempts = int(self.get_parameter('attempts').value)
         outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
                                 verify=verify, params=self.chain,
-                                should_stop=lambda: self._stopping,
-                                attempts=max(1, attempts))
+                                should_stop=should_stop,
+                                attempts=max(1, attempts), progress=progress)
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message

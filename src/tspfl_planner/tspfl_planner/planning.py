@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -14,6 +14,7 @@ from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
 from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
+from tspfl_planner.progress import report
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
                                   track_in_closed_loop, verify_segments)
@@ -89,7 +90,8 @@ def validate_start(robot: Robot, q0, dq0):
 def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   verify: VerifyOptions = VerifyOptions(),
                   params: Optional[kernels.ChainParams] = None,
-                  should_stop=None, attempts: int = 1) -> PlanOutcome:
+                  should_stop=None, attempts: int = 1,
+                  progress=None) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
@@ -99,6 +101,12 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     next seed while ``opts.max_time`` (the budget of all attempts together)
     lasts; each attempt is a function of its seed (how many attempts fit
     in the budget depends on the machine).
+
+    ``should_stop()`` (optional) cancels: polled within the search's depths
+    and between the phases. ``progress`` (optional) is called with a
+    ``progress.PlanProgress`` from the search (after every batch), and as
+    each later phase begins; its ``elapsed`` counts from this call and its
+    ``attempt`` from 1.
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
@@ -112,8 +120,12 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
         if k > 0 and (left <= 0.0 or (should_stop and should_stop())):
             break
         used = seed + k
+        hook = None if progress is None else (
+            lambda p, k=k: progress(replace(
+                p, attempt=k + 1, elapsed=time.perf_counter() - t0)))
         outcome = _attempt(robot, q0, dq0, opts.with_overrides(
-            max_time=max(left, 1e-3)), used, verify, params, should_stop)
+            max_time=max(left, 1e-3)), used, verify, params, should_stop,
+            hook)
         if outcome.success:
             break
     outcome.planning_time = time.perf_counter() - t0
@@ -124,11 +136,20 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     return outcome
 
 
-def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
+def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
+             progress=None):
     t0 = time.perf_counter()
     result = search(robot, q0, dq0, opts, seed=seed, params=params,
-                    should_stop=should_stop)
+                    should_stop=should_stop, progress=progress)
     plan = densify(robot, result, params)
+    stats = result.stats
+
+    def phase(name):
+        """Report the phase beginning; True when asked to stop."""
+        report(progress, phase=name, depth=stats.depth_reached,
+               depth_limit=opts.depth_limit,
+               children_simulated=stats.children_simulated)
+        return should_stop is not None and should_stop()
 
     def done(success, code, message, **kw):
         return PlanOutcome(success, code, message, plan, result.level,
@@ -138,18 +159,28 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
         code = ERROR_TIMEOUT if result.stop_reason == 'timeout' \
             else ERROR_NO_PLAN
         return done(False, code, result.message)
+    if phase('checks'):
+        return done(False, ERROR_NO_PLAN, f'{result.message}; cancelled '
+                    f'before the checks')
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
                           tolerance=verify.segment_tolerance)
     if not seg.ok:
         return done(False, ERROR_VERIFICATION_FAILED,
                     f'{result.message}, but segment check failed: '
                     f'{seg.message}', segments=seg)
+    if verify.feedback.enabled and phase('feedback_design'):
+        return done(False, ERROR_NO_PLAN, f'{result.message}; segments '
+                    f'verified; cancelled before the feedback design',
+                    segments=seg)
     note = add_feedback(robot, plan, verify, params) \
         if verify.feedback.enabled else ''
     found = f'{result.message} ({note})' if note else result.message
     if not verify.closed_loop:
         return done(True, ERROR_NONE, f'{found}; {seg.message}; '
                     f'closed-loop check not run', segments=seg)
+    if phase('checks'):
+        return done(False, ERROR_NO_PLAN, f'{found}; segments verified; '
+                    f'cancelled before the closed-loop check', segments=seg)
     cl = track_in_closed_loop(robot, plan, gains=verify.gains,
                               physics_step=verify.fine_step,
                               control_period=verify.control_period,

@@ -33,6 +33,7 @@ import numpy as np
 from tspfl_planner import kernels
 from tspfl_planner.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
                                  whirl_bounds, wrap)
+from tspfl_planner.progress import NAN, report
 from tspfl_sim.model import Robot
 
 #: s of motion between goal tests along a step (the goal region is crossed
@@ -392,12 +393,19 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
             chunk *= 2   # most children fail: fewer, larger batches
 
 
+class _Stopped(Exception):
+    """``should_stop()`` answered true between two batches of a depth."""
+
+
 def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
            params: Optional[kernels.ChainParams] = None,
-           should_stop=None) -> SearchResult:
+           should_stop=None, progress=None) -> SearchResult:
     """Run Algorithm 1 from (q0, dq0); same seed, same result.
 
-    ``should_stop()`` (optional) is polled once per depth to cancel.
+    ``should_stop()`` (optional) is polled before each depth and after each
+    batch of children within one, to cancel (a batch takes milliseconds to
+    a few tenths of a second). ``progress`` (optional) is called with a
+    ``progress.PlanProgress`` (phase 'search') after each batch.
     """
     opts.validate()
     t_start = time.perf_counter()
@@ -474,19 +482,28 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         # Algorithm 2's uniform draws, one per child, before any simulation
         u = rng.uniform(size=parent.size)
         # (the arrays are bound now: the names change at the next depth)
-        kids = _evaluate_depth(
-            opts, B, u, lambda idx, q=q, dq=dq, parent=parent, tau=tau:
+        watch = _DepthWatch(stats, depth, opts.depth_limit, t_start,
+                            should_stop, progress)
+        simulate = watch.simulated(
+            lambda idx, q=q, dq=dq, parent=parent, tau=tau:
             kernels.simulate_batch(
                 p, q[parent[idx]], dq[parent[idx]], tau[idx],
                 duration=opts.step_duration, substep=opts.substep,
                 integrator=opts.integrator, tolerance=opts.tolerance,
                 angle_step=opts.substep_angle, lower=lower, upper=upper,
                 max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
-                goal_dt=GOAL_CHECK_PERIOD),
+                goal_dt=GOAL_CHECK_PERIOD))
+        assess = watch.assessed(
             lambda idx, q_new, dq_new, goal_time, counts,
             wind=winding[parent]:
             _assess(p, opts, aim, idx, q_new, dq_new, goal_time, counts,
                     wind[idx], e_goal, r_straight))
+        try:
+            kids = _evaluate_depth(opts, B, u, simulate, assess)
+        except _Stopped:
+            stats.children_simulated += watch.children
+            message, reason = 'cancelled', 'cancelled'
+            break
         stats.children_simulated += kids.simulated
         if kids.idx.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
@@ -539,6 +556,59 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     stats.wall_time = time.perf_counter() - t_start
     return _path(robot, p, opts, tree, best, np.asarray(q0, float),
                  np.asarray(dq0, float), stats, message, reason, r_straight)
+
+
+class _DepthWatch:
+    """Wraps one depth's ``simulate`` and ``assess`` (see
+    :func:`_evaluate_depth`): after each batch, reports progress and raises
+    :class:`_Stopped` when ``should_stop()`` says so."""
+
+    def __init__(self, stats, depth, depth_limit, t_start, should_stop,
+                 progress):
+        self.stats, self.depth, self.depth_limit = stats, depth, depth_limit
+        self.t_start, self.should_stop = t_start, should_stop
+        self.progress = progress
+        self.children = 0             # simulated at this depth so far
+        self.best_metric = NAN
+        self.goal_distance = NAN
+
+    def simulated(self, simulate):
+        def run(idx):
+            out = simulate(idx)
+            self.children += idx.size
+            return out
+        return run
+
+    def assessed(self, assess):
+        def run(*args):
+            kids = assess(*args)
+            if self.progress is not None:
+                if kids.cost.size:
+                    self.best_metric = _least(self.best_metric,
+                                              np.min(kids.cost))
+                if kids.y.shape[0]:
+                    self.goal_distance = _least(
+                        self.goal_distance,
+                        np.min(np.abs(wrap(kids.y[:, 0] - np.pi))))
+                report(self.progress, phase='search', depth=self.depth,
+                       depth_limit=self.depth_limit,
+                       best_metric=self.best_metric,
+                       goal_distance=self.goal_distance,
+                       children_simulated=(self.stats.children_simulated
+                                           + self.children),
+                       elapsed=time.perf_counter() - self.t_start)
+            if self.should_stop is not None and self.should_stop():
+                raise _Stopped()
+            return kids
+        return run
+
+
+def _least(a: float, b) -> float:
+    """min(a, b), a NaN (none yet) never the answer unless both are."""
+    b = float(b)
+    if b != b:
+        return a
+    return b if not a <= b else a
 
 
 def _path(robot, p, opts, tree, leaf, q0, dq0, stats, message, reason,
