@@ -10,6 +10,9 @@
 #   5. colcon    colcon build of the packages in src/ whose build inputs changed
 #   6. link      .pth for the symlink-installed Python packages; executables in .venv/bin
 #   7. smoke     after a build: every package found in the ament index, imports, interfaces load
+#   8. numba     compile every numba kernel into the on-disk cache (tools/warm_numba.py), so
+#                that no node compiles at start-up or on its first request; keyed by the
+#                cache directory setup_env.sh names (a hash of the numba sources)
 #
 # Any failure stops the script with a message naming the step.
 # Environment: PYTHON (default python3.11, else python3), TSPFL_VENV (default <repo>/.venv).
@@ -135,6 +138,18 @@ if [ -n "$CHANGED" ]; then
     # Only now are the packages recorded as built: a failed check rebuilds them next time.
     # shellcheck disable=SC2086
     "$PY" tools/setup_helpers.py record-packages "$VENV" "$STAMPS/colcon" "${COLCON_ARGS[*]}" $CHANGED
+fi
+
+# --------------------------------------------------------------------------
+step numba "numba kernels in the on-disk cache"
+NUMBA_DIR="$(env -u NUMBA_CACHE_DIR bash -c 'source setup_env.sh >/dev/null && echo "$NUMBA_CACHE_DIR"')"
+[ -n "$NUMBA_DIR" ] || fail "setup_env.sh did not name a NUMBA_CACHE_DIR"
+NUMBA_KEY="$(sha_of "$NUMBA_DIR" constraints.txt tools/warm_numba.py)"
+if [ "$(cat "$STAMPS/numba" 2>/dev/null || true)" = "$NUMBA_KEY" ] && [ -d "$NUMBA_DIR" ]; then
+    echo "    up to date (numba sources unchanged)"
+else
+    env -u NUMBA_CACHE_DIR bash -c 'source setup_env.sh >/dev/null && exec python tools/warm_numba.py'
+    echo "$NUMBA_KEY" > "$STAMPS/numba"
 fi
 
 step done "setup complete in $SECONDS s. Enter the environment with:  source setup_env.sh"

@@ -563,3 +563,18 @@ def forward_dynamics_batch(p: ChainParams, q, dq, tau) -> np.ndarray:
                  np.ascontiguousarray(tau, dtype=float), p.inertia, p.beta,
                  p.ggamma, out)
     return out
+
+
+def warm_up(p: ChainParams) -> None:
+    """Compile (or load from numba's disk cache) the kernels a search and
+    its plan output run, with the argument types they are run with: the
+    planner node calls it before it serves, ``make setup`` to fill the
+    cache (tools/warm_numba.py)."""
+    n = p.n
+    tau = np.zeros((1, n))
+    for integrator in ('dopri5', 'rk4'):
+        simulate_batch(p, np.zeros((1, n)), np.zeros((1, n)), tau,
+                       duration=0.01, substep=0.01, integrator=integrator)
+    simulate_dense(p, np.zeros(n), np.zeros(n), tau[0], duration=0.01,
+                   substeps=1)
+    forward_dynamics_batch(p, np.zeros((1, n)), np.zeros((1, n)), tau)

@@ -205,17 +205,9 @@ class PlannerNode(Node):
         return opts, verify
 
     def _warm_up(self):
-        """Compile the kernels now, not on the first request."""
-        n = self.robot.n
-        tau = np.zeros((1, n))
-        for integrator in ('dopri5', 'rk4'):
-            kernels.simulate_batch(self.chain, np.zeros((1, n)),
-                                   np.zeros((1, n)), tau, duration=0.01,
-                                   substep=0.01, integrator=integrator)
-        kernels.simulate_dense(self.chain, np.zeros(n), np.zeros(n), tau[0],
-                               duration=0.01, substeps=1)
-        kernels.forward_dynamics_batch(self.chain, np.zeros((1, n)),
-                                       np.zeros((1, n)), tau)
+        """Compile the kernels now (or load them from numba's cache, filled
+        by ``make setup``), not on the first request."""
+        kernels.warm_up(self.chain)
 
     def options_for(self, req):
         """(q0, dq0, SearchOptions, seed, VerifyOptions) for a request, or
