@@ -9,14 +9,18 @@ time with ``--ros-args --params-file config/<robot>.yaml``):
 - import: ``python -c 'import <its module>'`` in a fresh interpreter;
 - ready: from starting the process to its ready line in the log (the node
   built, kernels compiled or loaded, services up);
+- the planner: one goal on the action, how long each phase took as its
+  feedback shows it (the last one until the result), and the feedback rate;
 - requests 1..k: wall time of k identical requests from this process:
   the planner's /plan_swing_up service (the config's request, seed 0 =
   its seed parameter; "planned" is the planner's own planning_time and
   "overhead" the rest of the round trip), the simulator's ~/reset, the
   controller's ~/stop.
-With ``--cancel N``: N goals on the planner's action that cannot finish
-(10 % of the torque), each cancelled mid-search; prints the time from the
-cancel request to the CANCELED result.
+With ``--cancel N``: N goals on the planner's action (the config's
+request, seeds 1..N), each cancelled once the feedback says the search is
+at depth 5 (mid-search: the searches of the configs take tens of depths);
+prints the time from the cancel request to the CANCELED result, as the
+client sees it (DDS round trips included).
 
 ``--cache cold`` points NUMBA_CACHE_DIR at an empty directory: what a first
 run costs without ``make setup``'s precompile step. Every run uses its own
@@ -112,6 +116,48 @@ def requests(name, node_name, k, ctx, node_timeout=600.0):
     return out
 
 
+def phase_times(ctx, timeout=600.0):
+    """One goal on the action (the config's request): [(phase, start s)] as
+    the feedback shows them (a phase change is sent at once), the end."""
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.node import Node
+    from tspfl_msgs.action import PlanSwingUp as A
+    names = {A.Feedback.PHASE_SEARCH: 'search',
+             A.Feedback.PHASE_REFINEMENT: 'refinement',
+             A.Feedback.PHASE_CHECKS: 'checks',
+             A.Feedback.PHASE_FEEDBACK_DESIGN: 'feedback design'}
+    node = Node('startup_bench_phases', context=ctx)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    client = ActionClient(node, A, '/plan_swing_up')
+    runs, count = [], [0]
+
+    def on_feedback(msg):
+        fb = msg.feedback
+        count[0] += 1
+        key = (fb.attempt, names.get(fb.phase, fb.phase))
+        if not runs or runs[-1][0] != key:
+            runs.append((key, fb.elapsed))
+    t0 = time.monotonic()
+    while not client.server_is_ready():
+        executor.spin_once(timeout_sec=0.01)
+    send = client.send_goal_async(A.Goal(), feedback_callback=on_feedback)
+    while not send.done():
+        executor.spin_once(timeout_sec=0.01)
+    t_goal = time.monotonic()
+    result = send.result().get_result_async()
+    while not result.done():
+        if time.monotonic() - t0 > timeout:
+            raise RuntimeError('no result')
+        executor.spin_once(timeout_sec=0.01)
+    end = time.monotonic() - t_goal
+    client.destroy()
+    executor.shutdown()
+    node.destroy_node()
+    return runs, end, count[0]
+
+
 def cancel_latencies(n, ctx, timeout=120.0):
     """Seconds from each cancel request to its CANCELED result."""
     import rclpy
@@ -133,15 +179,14 @@ def cancel_latencies(n, ctx, timeout=120.0):
     until(client.server_is_ready, 'the action server')
     out = []
     for k in range(n):
-        goal = A.Goal(seed=k + 1, torque_margin=0.9, depth_limit=20000,
-                      max_planning_time=600.0)
+        goal = A.Goal(seed=k + 1)
         depth = []
         send = client.send_goal_async(
             goal, feedback_callback=lambda m: depth.append(m.feedback.depth))
         until(send.done, 'the goal response')
         handle = send.result()
         result = handle.get_result_async()
-        until(lambda: depth and depth[-1] >= 3, 'search feedback')
+        until(lambda: depth and depth[-1] >= 5, 'search feedback')
         t0 = time.monotonic()
         handle.cancel_goal_async()
         until(result.done, 'the result')
@@ -192,6 +237,7 @@ def main(argv=None):
         try:
             up = wait_for(log, ready, proc, 600.0) - t0
             reqs = requests(name, node_name, args.requests, ctx)
+            phases = phase_times(ctx) if name == 'planner' else None
             cancels = (cancel_latencies(args.cancel, ctx)
                        if name == 'planner' and args.cancel else [])
         finally:
@@ -201,6 +247,8 @@ def main(argv=None):
             except subprocess.TimeoutExpired:
                 proc.kill()
         rows.append((name, imp, up, reqs, cancels))
+        if phases:
+            planner_phases = phases
     print()
     print(f'{"node":<11} {"import s":>8} {"ready s":>8}  requests: wall s '
           f'(planner: planned s + overhead s)')
@@ -213,6 +261,17 @@ def main(argv=None):
     for name, _, _, reqs, cancels in rows:
         if name == 'planner':
             print(f'# planner answers: {reqs[0][2][:150]}')
+        if name == 'planner':
+            runs, end, count = planner_phases
+            cells = []
+            for i, ((attempt, phase), start) in enumerate(runs):
+                stop = runs[i + 1][1] if i + 1 < len(runs) else end
+                cells.append(f'{phase} {stop - start:.2f}' + (
+                    f' (attempt {attempt})' if attempt > 1 else ''))
+            print(f'# one goal on the action, phases as its feedback shows '
+                  f'them, s: ' + ', '.join(cells) + f'; result after '
+                  f'{end:.2f} s, {count} feedback messages '
+                  f'({count / end:.1f} per s)')
         if cancels:
             print(f'# cancel -> CANCELED result, s ({len(cancels)} goals): '
                   + ' '.join(f'{c:.3f}' for c in cancels)

@@ -10,12 +10,14 @@ from msg_samples import (make_controller_state, make_plan, make_request, make_re
                          unpopulated_fields)
 
 MSGS_DIR = Path(__file__).resolve().parents[1] / 'src' / 'tspfl_msgs'
-INTERFACE_FILES = sorted(MSGS_DIR.glob('msg/*.msg')) + sorted(MSGS_DIR.glob('srv/*.srv'))
+INTERFACE_FILES = (sorted(MSGS_DIR.glob('msg/*.msg')) + sorted(MSGS_DIR.glob('srv/*.srv'))
+                   + sorted(MSGS_DIR.glob('action/*.action')))
 
 
 def test_interfaces_exist():
     names = {f.name for f in INTERFACE_FILES}
-    assert {'PlanSwingUp.srv', 'SwingUpPlan.msg', 'ControllerState.msg'} <= names
+    assert {'PlanSwingUp.srv', 'PlanSwingUp.action', 'SwingUpPlan.msg',
+            'ControllerState.msg'} <= names
 
 
 @pytest.mark.parametrize('path', INTERFACE_FILES, ids=lambda p: f'{p.parent.name}/{p.stem}')
@@ -25,6 +27,10 @@ def test_interface_imports(path):
     if path.suffix == '.srv':
         cls.Request()
         cls.Response()
+    elif path.suffix == '.action':
+        cls.Goal()
+        cls.Result()
+        cls.Feedback()
     else:
         cls()
 
@@ -59,6 +65,39 @@ def test_goal_level_constants_agree():
     assert (SwingUpPlan.GOAL_LEVEL_COM_UPRIGHT, SwingUpPlan.GOAL_LEVEL_NO_WHIRL,
             SwingUpPlan.GOAL_LEVEL_STRAIGHT) == (1, 2, 3)
     assert PlanSwingUp.Request.GOAL_LEVEL_DEFAULT == 0
+
+
+def test_action_goal_and_result_are_the_service_request_and_response():
+    """The action's goal has the service request's fields and constants,
+    its result the response's (and ERROR_CANCELED more)."""
+    from tspfl_msgs.action import PlanSwingUp as Action
+    from tspfl_msgs.srv import PlanSwingUp
+
+    def constants(cls):
+        return {k: v for k, v in vars(cls).items() if k.startswith(('GOAL_LEVEL_', 'ERROR_'))}
+    assert Action.Goal.get_fields_and_field_types() == \
+        PlanSwingUp.Request.get_fields_and_field_types()
+    assert Action.Result.get_fields_and_field_types() == \
+        PlanSwingUp.Response.get_fields_and_field_types()
+    goal, request = constants(Action.Goal), constants(PlanSwingUp.Request)
+    assert {k: v for k, v in goal.items() if k in request} == request
+    assert goal.get('GOAL_LEVEL_BALANCED') == 4
+    result, response = constants(Action.Result), constants(PlanSwingUp.Response)
+    assert {k: v for k, v in result.items() if k in response} == response
+    assert set(result) - set(response) == {'ERROR_CANCELED'}
+    assert len(set(result.values())) == len(result)
+    phases = {k: v for k, v in vars(Action.Feedback).items() if k.startswith('PHASE_')}
+    assert sorted(phases.values()) == [1, 2, 3, 4]
+
+
+def test_feedback_round_trip_through_plan_progress():
+    from tspfl_planner.progress import PHASES, PlanProgress
+    from tspfl_planner.progress_msgs import feedback_to_progress, progress_to_feedback
+    for phase in PHASES:
+        p = PlanProgress(phase, depth=7, depth_limit=65, best_metric=0.5, goal_distance=1.25,
+                         children_simulated=1234, iteration=3, iteration_limit=300,
+                         constraint_violation=1e-4, cost=2.5, elapsed=3.75, attempt=2)
+        assert feedback_to_progress(progress_to_feedback(p)) == p
 
 
 def test_error_codes_are_distinct():

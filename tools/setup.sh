@@ -144,7 +144,10 @@ fi
 step numba "numba kernels in the on-disk cache"
 NUMBA_DIR="$(env -u NUMBA_CACHE_DIR bash -c 'source setup_env.sh >/dev/null && echo "$NUMBA_CACHE_DIR"')"
 [ -n "$NUMBA_DIR" ] || fail "setup_env.sh did not name a NUMBA_CACHE_DIR"
-NUMBA_KEY="$(sha_of "$NUMBA_DIR" constraints.txt tools/warm_numba.py)"
+# (numba also checks each cached function against its source file's time
+# stamp and size: a checkout that only touches the files recompiles too)
+NUMBA_STAMPS="$(grep -rl --include='*.py' 'import numba' src | LC_ALL=C sort | xargs stat -c '%n %Y %s')"
+NUMBA_KEY="$(sha_of "$NUMBA_DIR" "$NUMBA_STAMPS" constraints.txt tools/warm_numba.py)"
 if [ "$(cat "$STAMPS/numba" 2>/dev/null || true)" = "$NUMBA_KEY" ] && [ -d "$NUMBA_DIR" ]; then
     echo "    up to date (numba sources unchanged)"
 else

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import fields
 
 import numpy as np
@@ -141,6 +142,7 @@ def _ros_value(x):
 class PlannerNode(Node):
     def __init__(self):
         super().__init__('planner')
+        t0 = time.monotonic()
         self.robot = Robot(declare_robot(self))
         self.chain = kernels.chain_params(self.robot)
         self._busy = threading.Lock()
@@ -159,7 +161,9 @@ class PlannerNode(Node):
         # check the parameters now, so a bad config fails at start-up, and
         # compile before serving: a request is answered as fast as the next
         self._defaults()
+        t_warm = time.monotonic()
         self._warm_up()
+        t_warm = time.monotonic() - t_warm
         group = ReentrantCallbackGroup()
         self.service = self.create_service(
             PlanSwingUp, 'plan_swing_up', self.on_request,
@@ -171,7 +175,9 @@ class PlannerNode(Node):
             goal_callback=self.on_goal, cancel_callback=self.on_cancel,
             callback_group=group)
         self.get_logger().info(
-            f'planning swing-ups for {self.robot.pattern} on /plan_swing_up')
+            f'planning swing-ups for {self.robot.pattern} on /plan_swing_up '
+            f'(service and action; node ready in '
+            f'{time.monotonic() - t0:.2f} s, kernels {t_warm:.2f} s)')
 
     def _declare_group(self, prefix, obj, descriptions):
         values = {}
