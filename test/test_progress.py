@@ -167,18 +167,39 @@ def test_planner_reports_every_phase_and_attempts(acrobot):
     assert after.depth == out.plan.result.stats.depth_reached
 
 
-def test_planner_cancelled_between_phases(acrobot):
+@pytest.mark.parametrize('phase,polls,where', [
+    ('checks', 1, 'before the segment check'),
+    ('checks', 2, 'during the segment check'),
+    ('feedback_design', 2, 'during the feedback design'),
+    ('closed_loop', 2, 'during the closed-loop check'),
+])
+def test_planner_cancelled_after_the_search(acrobot, phase, polls, where):
+    """should_stop() true at the ``polls``-th poll after ``phase`` began:
+    the request ends there, with no plan and no further attempt."""
     from tspfl_planner.planning import ERROR_NO_PLAN, plan_swing_up
     z = np.zeros(2)
-    state = {'checks': False}
+    state = {'reports': [], 'polls': None}
 
     def hook(p):
-        state['checks'] |= p.phase == 'checks'
+        state['reports'].append(p.phase)
+        checks = state['reports'].count('checks')
+        began = (p.phase == phase if phase != 'closed_loop'
+                 else p.phase == 'checks' and 'feedback_design' in
+                 state['reports'])
+        if began and state['polls'] is None and (phase != 'checks'
+                                                  or checks == 1):
+            state['polls'] = 0
+
+    def stop():
+        if state['polls'] is None:
+            return False
+        state['polls'] += 1
+        return state['polls'] >= polls
     out = plan_swing_up(acrobot, z, z, _opts(), seed=1, progress=hook,
-                        should_stop=lambda: state['checks'], attempts=3)
+                        should_stop=stop, attempts=3)
     assert not out.success and out.code == ERROR_NO_PLAN
-    assert 'cancelled before the checks' in out.message
-    assert out.segments is None and out.seed == 1   # no second attempt
+    assert out.message == f'cancelled {where}', out.message
+    assert out.plan is None and out.seed == 1   # no second attempt
 
 
 # -- the display ---------------------------------------------------------------

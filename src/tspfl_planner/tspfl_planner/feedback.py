@@ -38,6 +38,7 @@ import numpy as np
 from tspfl_controller.tracking import (ReferenceTrajectory, TrackingGains,
                                        feedback_gain_count)
 from tspfl_planner import kernels
+from tspfl_planner.progress import poll
 from tspfl_planner.search import PLANNING_TASKS
 from tspfl_sim.simulator import period_steps
 
@@ -77,10 +78,13 @@ class FeedbackOptions:
 def design_feedback(robot, traj: ReferenceTrajectory, task: str,
                     gains: TrackingGains, *, period: float,
                     physics_step: float, options: FeedbackOptions =
-                    FeedbackOptions(), params=None) -> np.ndarray:
+                    FeedbackOptions(), params=None,
+                    should_stop=None) -> np.ndarray:
     """K (k, p, 2n), one gain per control period of the plan: K[i] holds
     from i * period. ``task`` is a key of PLANNING_TASKS; ``gains`` the
-    tracking law's (its null-space PD, damping and feed-forward)."""
+    tracking law's (its null-space PD, damping and feed-forward).
+    ``should_stop()`` (optional) is polled now and then: raises
+    progress.Cancelled."""
     options.validate()
     p = params or kernels.chain_params(robot)
     steps = period_steps(physics_step, period,
@@ -92,6 +96,7 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     B = np.empty((count, 2 * n, dim))
     G = np.empty((count, robot.actuated.size, dim))
     for start in range(0, count, _CHUNK):
+        poll(should_stop, 'during the feedback design')
         part = slice(start, min(start + _CHUNK, count))
         A[part], B[part], G[part] = _linearize(
             p, task, {k: v[part] for k, v in ref.items()}, gains,
@@ -99,7 +104,7 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     Q = np.diag([options.q_weight] * n + [options.dq_weight] * n)
     R = (options.torque_weight * np.swapaxes(G, 1, 2) @ G
          + options.regularization * np.eye(dim))
-    return lqr_gains(A, B, Q, R)
+    return lqr_gains(A, B, Q, R, should_stop=should_stop)
 
 
 def stack_references(refs) -> dict:
@@ -109,7 +114,7 @@ def stack_references(refs) -> dict:
             for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
 
 
-def lqr_gains(A, B, Q, R) -> np.ndarray:
+def lqr_gains(A, B, Q, R, should_stop=None) -> np.ndarray:
     """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
     B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
     terminal cost x' Q x (A (k, s, s), B (k, s, m), R (k, m, m)), by the
@@ -117,6 +122,8 @@ def lqr_gains(A, B, Q, R) -> np.ndarray:
     S = Q.copy()
     K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
     for k in range(A.shape[0] - 1, -1, -1):
+        if k % 200 == 0:
+            poll(should_stop, 'during the feedback design')
         Ak, Bk = A[k], B[k]
         SB = S @ Bk
         K[k] = np.linalg.solve(R[k] + Bk.T @ SB, SB.T @ Ak)

@@ -14,7 +14,7 @@ from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
 from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
-from tspfl_planner.progress import report
+from tspfl_planner.progress import Cancelled, poll, report
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
                                   track_in_closed_loop, verify_segments)
@@ -102,11 +102,13 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     lasts; each attempt is a function of its seed (how many attempts fit
     in the budget depends on the machine).
 
-    ``should_stop()`` (optional) cancels: polled within the search's depths
-    and between the phases. ``progress`` (optional) is called with a
-    ``progress.PlanProgress`` from the search (after every batch), and as
-    each later phase begins; its ``elapsed`` counts from this call and its
-    ``attempt`` from 1.
+    ``should_stop()`` (optional) cancels: polled within the search's depths,
+    between the phases and within the checks and the feedback design. A
+    cancelled request is answered ERROR_NO_PLAN, its message saying
+    'cancelled' and where; without a plan once the search had ended.
+    ``progress`` (optional) is called with a ``progress.PlanProgress`` from
+    the search (after every batch), and as each later phase begins; its
+    ``elapsed`` counts from this call and its ``attempt`` from 1.
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
@@ -123,9 +125,14 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
         hook = None if progress is None else (
             lambda p, k=k: progress(replace(
                 p, attempt=k + 1, elapsed=time.perf_counter() - t0)))
-        outcome = _attempt(robot, q0, dq0, opts.with_overrides(
-            max_time=max(left, 1e-3)), used, verify, params, should_stop,
-            hook)
+        try:
+            outcome = _attempt(robot, q0, dq0, opts.with_overrides(
+                max_time=max(left, 1e-3)), used, verify, params,
+                should_stop, hook)
+        except Cancelled as exc:
+            outcome = PlanOutcome(False, ERROR_NO_PLAN, f'cancelled {exc}',
+                                  None, 0)
+            break
         if outcome.success:
             break
     outcome.planning_time = time.perf_counter() - t0
@@ -144,12 +151,12 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
     plan = densify(robot, result, params)
     stats = result.stats
 
-    def phase(name):
-        """Report the phase beginning; True when asked to stop."""
+    def phase(name, what):
+        """Report the phase beginning; raise Cancelled when asked to stop."""
         report(progress, phase=name, depth=stats.depth_reached,
                depth_limit=opts.depth_limit,
                children_simulated=stats.children_simulated)
-        return should_stop is not None and should_stop()
+        poll(should_stop, f'before {what}')
 
     def done(success, code, message, **kw):
         return PlanOutcome(success, code, message, plan, result.level,
@@ -159,32 +166,28 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
         code = ERROR_TIMEOUT if result.stop_reason == 'timeout' \
             else ERROR_NO_PLAN
         return done(False, code, result.message)
-    if phase('checks'):
-        return done(False, ERROR_NO_PLAN, f'{result.message}; cancelled '
-                    f'before the checks')
+    phase('checks', 'the segment check')
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
-                          tolerance=verify.segment_tolerance)
+                          tolerance=verify.segment_tolerance,
+                          should_stop=should_stop)
     if not seg.ok:
         return done(False, ERROR_VERIFICATION_FAILED,
                     f'{result.message}, but segment check failed: '
                     f'{seg.message}', segments=seg)
-    if verify.feedback.enabled and phase('feedback_design'):
-        return done(False, ERROR_NO_PLAN, f'{result.message}; segments '
-                    f'verified; cancelled before the feedback design',
-                    segments=seg)
-    note = add_feedback(robot, plan, verify, params) \
+    if verify.feedback.enabled:
+        phase('feedback_design', 'the feedback design')
+    note = add_feedback(robot, plan, verify, params, should_stop) \
         if verify.feedback.enabled else ''
     found = f'{result.message} ({note})' if note else result.message
     if not verify.closed_loop:
         return done(True, ERROR_NONE, f'{found}; {seg.message}; '
                     f'closed-loop check not run', segments=seg)
-    if phase('checks'):
-        return done(False, ERROR_NO_PLAN, f'{found}; segments verified; '
-                    f'cancelled before the closed-loop check', segments=seg)
+    phase('checks', 'the closed-loop check')
     cl = track_in_closed_loop(robot, plan, gains=verify.gains,
                               physics_step=verify.fine_step,
                               control_period=verify.control_period,
-                              hold=verify.hold, goal=opts.goal)
+                              hold=verify.hold, goal=opts.goal,
+                              should_stop=should_stop)
     if cl.level < opts.goal.level:
         return done(False, ERROR_CLOSED_LOOP_FAILED,
                     f'{found}, segments verified, but tracking it in '
@@ -199,7 +202,7 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
-                 params=None) -> str:
+                 params=None, should_stop=None) -> str:
     """Design the plan's feedback gains (one per ``verify.control_period``)
     and attach them to its trajectory. Returns '' or, where the design
     failed (the plan then goes on without gains: PD on y), why."""
@@ -208,7 +211,8 @@ def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
         K = design_feedback(robot, traj, plan.task, verify.gains,
                             period=verify.control_period,
                             physics_step=verify.fine_step,
-                            options=verify.feedback, params=params)
+                            options=verify.feedback, params=params,
+                            should_stop=should_stop)
     except np.linalg.LinAlgError as exc:
         return f'no feedback gains: the LQR design failed ({exc}); PD on y'
     if not np.all(np.isfinite(K)):

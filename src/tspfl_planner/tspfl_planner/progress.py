@@ -70,6 +70,18 @@ def report(progress: Optional[ProgressHook], **fields) -> None:
         progress(PlanProgress(**fields))
 
 
+class Cancelled(Exception):
+    """``should_stop()`` said stop: raised by the plan's checks and its
+    feedback design (the search ends with stop_reason 'cancelled'
+    instead); the message says where, e.g. 'during the segment check'."""
+
+
+def poll(should_stop, where: str) -> None:
+    """Raise :class:`Cancelled` (``where``) when ``should_stop()`` is true."""
+    if should_stop is not None and should_stop():
+        raise Cancelled(where)
+
+
 class ProgressRelay:
     """Planner thread -> ``send``: keeps the latest report; ``tick()`` (called
     by a pump thread, see :meth:`running`) sends it once a ``period`` has

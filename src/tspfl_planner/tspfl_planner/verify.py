@@ -25,6 +25,7 @@ import numpy as np
 from tspfl_controller.task_space import make_task_space
 from tspfl_controller.tracking import TrackingGains, TrackingLaw
 from tspfl_planner.goals import GoalSpec, goal_levels, wrap
+from tspfl_planner.progress import poll
 from tspfl_sim.chain import chain_params, rk4_steps
 from tspfl_sim.dynamics import rk4_step
 from tspfl_sim.model import Robot
@@ -41,13 +42,18 @@ class SegmentReport:
 
 
 def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
-                    tolerance: float = 1e-3) -> SegmentReport:
+                    tolerance: float = 1e-3,
+                    should_stop=None) -> SegmentReport:
+    """Each segment integrated with Pinocchio at ``fine_step`` from its
+    knot. ``should_stop()`` (optional) is polled per segment: raises
+    progress.Cancelled."""
     res = plan.result
     limits = robot.torque_limits
     passive_zero = bool(np.all(res.tau[:, robot.passive] == 0.0))
     torque_ok = bool(np.all(np.abs(res.tau) <= limits[None, :] + 1e-12))
     worst, worst_i = 0.0, -1
     for i in range(res.tau.shape[0]):
+        poll(should_stop, 'during the segment check')
         span = res.t[i + 1] - res.t[i]
         # the reference steps at least 4 times finer than the search did
         steps = max(1, int(round(span / fine_step)), 4 * res.substeps[i])
@@ -91,10 +97,12 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
                          TrackingGains(), physics_step: float = 1e-3,
                          control_period: float = 2e-3, hold: float = 0.5,
                          goal: Optional[GoalSpec] = None,
-                         record: bool = False) -> ClosedLoopReport:
+                         record: bool = False,
+                         should_stop=None) -> ClosedLoopReport:
     """Simulate the tracking law on the plan (RK4 at ``physics_step``, control
     held for ``control_period``, torques clipped), for the plan's duration
-    plus ``hold`` s holding the last target."""
+    plus ``hold`` s holding the last target. ``should_stop()`` (optional) is
+    polled every 50 control periods: raises progress.Cancelled."""
     goal = goal or plan.result.options.goal
     task = make_task_space(plan.task)
     law = TrackingLaw(robot, task, gains)      # as the controller node runs it
@@ -114,6 +122,8 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
     for k in range(total):
         t = k * physics_step
         if k % per == 0:
+            if k % (50 * per) == 0:
+                poll(should_stop, 'during the closed-loop check')
             ref = traj.at(t)
             out = law(q, dq, ref)
             tau = out.tau
