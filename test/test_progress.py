@@ -212,8 +212,8 @@ def test_describe_and_bar():
                                  children_simulated=3000, elapsed=2.5,
                                  attempt=2), with_bar=True)
     assert line.startswith('search (attempt 2)  [#####')
-    assert 'depth 12/48' in line and '3000 children' in line
-    assert '1.50 rad' in line and line.endswith('2.5 s')
+    assert 'depth 12/48  2.5 s  off upright 1.50 rad  metric 0.250  3000 ' \
+        'children' in line
     line = describe(PlanProgress('refinement', iteration=3,
                                  iteration_limit=300, cost=12.5,
                                  constraint_violation=1e-3))
@@ -235,8 +235,8 @@ def test_display_on_a_terminal_rewrites_one_line():
     d.finish()
     text = out.getvalue()
     assert text.count('\r') == 3 and text.count('\n') == 1
-    assert text.endswith('depth 3/10  metric -  off upright - rad'
-                         '  0 children  0.0 s\x1b[K\n')
+    assert text.endswith('depth 3/10  0.0 s  off upright - rad  metric -'
+                         '  0 children\x1b[K\n')
     assert '[######..............]' in text
 
 
@@ -256,3 +256,46 @@ def test_display_in_a_pipe_prints_plain_lines_now_and_then():
                                                    'checks']
     assert 'depth 1' in lines[0] and 'depth 11' in lines[1]
     assert '\r' not in out.getvalue()
+
+
+# -- one request at a time -----------------------------------------------------
+
+def test_busy_slot_one_owner_and_lapsing_pending_claims():
+    from tspfl_planner.busy import BusySlot
+    clock = FakeClock()
+    slot = BusySlot(grace=10.0, clock=clock)
+    a, b, c = object(), object(), object()
+    assert slot.claim(a) and slot.busy
+    assert not slot.claim(b) and not slot.claim(b, pending=True)
+    slot.release(b)                       # not the owner: nothing happens
+    assert slot.busy
+    slot.release(a)
+    assert not slot.busy
+    # an accepted goal that never starts executing frees the slot after
+    # the grace period; one that starts holds it
+    assert slot.claim(b, pending=True)
+    clock.t += 5.0
+    assert not slot.claim(c)
+    clock.t += 6.0
+    assert slot.claim(c)                  # b's claim lapsed
+    assert not slot.start(b)              # too late: b is refused
+    slot.release(b)
+    assert slot.busy                      # c still holds it
+    slot.release(c)
+    assert slot.claim(a, pending=True) and slot.start(a)
+    clock.t += 100.0
+    assert not slot.claim(b)              # running claims never lapse
+    slot.release(a)
+
+
+def test_cancel_messages_say_where():
+    from tspfl_planner.progress import cancel_message
+    search = PlanProgress('search', depth=12)
+    assert cancel_message(1.844, search, 'cancelled') == \
+        'cancelled after 1.84 s, in the search at depth 12'
+    assert cancel_message(3.1, PlanProgress('checks'),
+                           'cancelled during the closed-loop check') == \
+        'cancelled after 3.10 s, during the closed-loop check'
+    assert cancel_message(0.2, None, 'invalid request: x') == \
+        'cancelled after 0.20 s, (invalid request: x)'
+    assert cancel_message(0.5, None, 'cancelled') == 'cancelled after 0.50 s'

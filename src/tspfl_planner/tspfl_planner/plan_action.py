@@ -26,6 +26,13 @@ ERROR_NAMES = {getattr(Result, k): k for k in dir(Result)
 STATUS_NAMES = {getattr(GoalStatus, k): k[len('STATUS_'):].lower()
                 for k in dir(GoalStatus) if k.startswith('STATUS_')}
 
+#: s without an answer to a goal request before it is sent again (with a
+#: new goal id), and how many times at most: a request sent right after the
+#: server was discovered can be lost while the server has not yet matched
+#: the client (DDS discovery runs both ways)
+RESEND_AFTER = 2.0
+MAX_SENDS = 5
+
 #: what a rejected goal is answered with here: the node rejects a goal only
 #: while it plans another request
 BUSY_MESSAGE = ('busy: the planner rejected the goal, another swing-up is '
@@ -70,7 +77,7 @@ class PlanGoal:
         self.client = ActionClient(node, PlanSwingUpAction, name,
                                    callback_group=callback_group)
         self.name = name
-        self._send = None
+        self._sends = []
         self.handle = None
         self.feedback_count = 0
 
@@ -81,7 +88,8 @@ class PlanGoal:
             on_progress: Optional[Callable] = None) -> GoalOutcome:
         """Send ``goal``, call ``on_progress(PlanProgress)`` on each
         feedback, return the outcome. Raises TimeoutError after ``timeout``
-        s without an answer (the goal is then still running: cancel it)."""
+        s without an answer (the goal is then still running: cancel it).
+        A goal request without an answer is sent again (``RESEND_AFTER``)."""
         deadline = time.monotonic() + timeout
 
         def on_feedback(msg):
@@ -89,19 +97,36 @@ class PlanGoal:
             if on_progress is not None:
                 on_progress(feedback_to_progress(msg.feedback))
 
-        self._send = self.client.send_goal_async(
-            goal, feedback_callback=on_feedback)
-        if not spin_until(spin_once, self._send.done,
-                          deadline - time.monotonic()):
-            raise TimeoutError(f'{self.name}: the goal was not answered '
-                               f'within {timeout:.0f} s')
-        self.handle = self._send.result()
-        if not self.handle.accepted:
-            self.handle = None
-            return GoalOutcome(False, GoalStatus.STATUS_UNKNOWN, Result(
-                success=False, error_code=Result.ERROR_BUSY,
-                message=BUSY_MESSAGE))
+        def send():
+            self._sends.append(self.client.send_goal_async(
+                goal, feedback_callback=on_feedback))
+        send()
+        resend_at = time.monotonic() + RESEND_AFTER
+        while True:
+            answered = [f.result() for f in self._sends if f.done()]
+            accepted = [h for h in answered if h.accepted]
+            if accepted:
+                self.handle = accepted[0]
+                break
+            if answered and len(answered) == len(self._sends):
+                return GoalOutcome(False, GoalStatus.STATUS_UNKNOWN, Result(
+                    success=False, error_code=Result.ERROR_BUSY,
+                    message=BUSY_MESSAGE))
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f'{self.name}: the goal was not answered '
+                                   f'within {timeout:.0f} s')
+            if not answered and now > resend_at and \
+                    len(self._sends) < MAX_SENDS:
+                send()
+                resend_at = now + RESEND_AFTER
+            spin_once()
         return self._result(spin_once, deadline - time.monotonic())
+
+    @property
+    def resends(self) -> int:
+        """Goal requests sent again for want of an answer."""
+        return max(0, len(self._sends) - 1)
 
     def _result(self, spin_once, timeout: float) -> GoalOutcome:
         future = self.handle.get_result_async()
@@ -109,7 +134,7 @@ class PlanGoal:
             raise TimeoutError(f'{self.name}: no result within '
                                f'{timeout:.0f} s')
         answer = future.result()
-        self.handle = None
+        self.handle, self._sends = None, []
         return GoalOutcome(True, answer.status, answer.result)
 
     def cancel(self, spin_once, *, timeout: float = 10.0
@@ -118,11 +143,13 @@ class PlanGoal:
         its way) and wait for its result; None if there was none, or no
         answer within ``timeout`` s."""
         deadline = time.monotonic() + timeout
-        if self.handle is None and self._send is not None \
-                and not self._send.done():
-            spin_until(spin_once, self._send.done, timeout)
-            if self._send.done() and self._send.result().accepted:
-                self.handle = self._send.result()
+        if self.handle is None and self._sends:
+            def accepted():
+                return next((f.result() for f in self._sends if f.done()
+                             and f.result().accepted), None)
+            spin_until(spin_once, lambda: accepted() is not None or all(
+                f.done() for f in self._sends), timeout)
+            self.handle = accepted()
         if self.handle is None:
             return None
         self.handle.cancel_goal_async()

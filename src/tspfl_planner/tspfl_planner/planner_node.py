@@ -18,7 +18,6 @@ request.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import fields
 
@@ -36,13 +35,14 @@ from tspfl_msgs.srv import PlanSwingUp
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.busy import BusySlot
 from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
 from tspfl_planner.goals import GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
-from tspfl_planner.progress import ProgressRelay
+from tspfl_planner.progress import ProgressRelay, cancel_message
 from tspfl_planner.progress_msgs import progress_to_feedback
 from tspfl_planner.search import SearchOptions
 from tspfl_sim.model import Robot
@@ -145,7 +145,7 @@ class PlannerNode(Node):
         t0 = time.monotonic()
         self.robot = Robot(declare_robot(self))
         self.chain = kernels.chain_params(self.robot)
-        self._busy = threading.Lock()
+        self._busy = BusySlot()
         self._stopping = False
         self.declare_parameter(
             'seed', 0, ParameterDescriptor(
@@ -252,22 +252,26 @@ class PlannerNode(Node):
 
     # -- the service ---------------------------------------------------------
     def on_request(self, req, resp):
-        if not self._busy.acquire(blocking=False):
-            resp.success = False
-            resp.error_code = ERROR_BUSY
-            resp.message = ('busy: another swing-up is being planned; try '
-                            'again when it is answered')
-            return resp
+        if not self._busy.claim(req):
+            return self._refuse(resp)
         try:
             return self._answer(req, resp, lambda: self._stopping)
         finally:
-            self._busy.release()
+            self._busy.release(req)
+
+    @staticmethod
+    def _refuse(out):
+        out.success = False
+        out.error_code = ERROR_BUSY
+        out.message = ('busy: another swing-up is being planned; try again '
+                       'when it is answered')
+        return out
 
     # -- the action ----------------------------------------------------------
     def on_goal(self, goal):
         """Accept a goal only when no other request is being planned (the
         node stays busy from here to the end of the goal's execution)."""
-        if not self._busy.acquire(blocking=False):
+        if not self._busy.claim(goal, pending=True):
             self.get_logger().warning(
                 'refused a goal: busy, another swing-up is being planned')
             return GoalResponse.REJECT
@@ -277,9 +281,13 @@ class PlannerNode(Node):
         return CancelResponse.ACCEPT
 
     def on_goal_execute(self, goal_handle):
+        goal = goal_handle.request
+        result = PlanSwingUpAction.Result()
+        if not self._busy.start(goal):
+            # (accepted, but its claim lapsed before it started: rare)
+            goal_handle.abort()
+            return self._refuse(result)
         try:
-            result = PlanSwingUpAction.Result()
-
             def cancelled():
                 return self._stopping or goal_handle.is_cancel_requested
 
@@ -290,9 +298,9 @@ class PlannerNode(Node):
                 self._answer(goal_handle.request, result, cancelled, relay)
             if goal_handle.is_cancel_requested and not result.success:
                 result.error_code = PlanSwingUpAction.Result.ERROR_CANCELED
-                result.message = (f'cancelled after '
-                                  f'{relay.clock() - relay.start:.2f} s: '
-                                  f'{result.message}')
+                result.message = cancel_message(
+                    relay.clock() - relay.start, relay.latest,
+                    result.message)
                 self.get_logger().info(result.message)
                 goal_handle.canceled()
             elif result.success:
@@ -303,7 +311,7 @@ class PlannerNode(Node):
                 goal_handle.abort()
             return result
         finally:
-            self._busy.release()
+            self._busy.release(goal)
 
     # -- both ------------------------------------------------------------------
     def _answer(self, req, out, should_stop, progress=None):

@@ -82,6 +82,19 @@ def poll(should_stop, where: str) -> None:
         raise Cancelled(where)
 
 
+def cancel_message(elapsed: float, last: Optional[PlanProgress],
+                   message: str) -> str:
+    """'cancelled after 1.84 s, in the search at depth 12' (or 'during the
+    closed-loop check', ...: where the planner said it stopped)."""
+    if message.startswith('cancelled'):
+        said = message[len('cancelled'):].strip()
+        if not said and last is not None and last.phase == 'search':
+            said = f'in the search at depth {last.depth}'
+    else:
+        said = f'({message})' if message else ''
+    return f'cancelled after {elapsed:.2f} s' + (f', {said}' if said else '')
+
+
 class ProgressRelay:
     """Planner thread -> ``send``: keeps the latest report; ``tick()`` (called
     by a pump thread, see :meth:`running`) sends it once a ``period`` has
@@ -112,6 +125,12 @@ class ProgressRelay:
             changed = p.phase != self._sent_phase
         if changed:
             self._wake.set()
+
+    @property
+    def latest(self) -> Optional[PlanProgress]:
+        """The last report the planner made (None: none yet)."""
+        with self._lock:
+            return self._latest
 
     def tick(self) -> bool:
         """Send the latest report if it is due; True if one was sent."""

@@ -32,8 +32,9 @@ def bar(fraction: float, width: int = 20) -> str:
 
 
 def describe(p: PlanProgress, *, with_bar: bool = False) -> str:
-    """One line: the phase, its counters against their totals, the
-    elapsed time."""
+    """One line: the phase, its count against its total, the elapsed time,
+    then the phase's figures (most important first: a terminal line is cut
+    at its width)."""
     head = PHASE_LABELS.get(p.phase, p.phase)
     if p.attempt > 1:
         head += f' (attempt {p.attempt})'
@@ -41,22 +42,22 @@ def describe(p: PlanProgress, *, with_bar: bool = False) -> str:
     fraction = p.fraction
     if with_bar and fraction is not None:
         parts.append(bar(fraction))
+    elapsed = f'{p.elapsed:.1f} s'
     if p.phase == 'search':
         total = f'/{p.depth_limit}' if p.depth_limit > 0 else ''
-        parts += [f'depth {p.depth}{total}',
-                  f'metric {_num(p.best_metric, ".3f")}',
+        parts += [f'depth {p.depth}{total}', elapsed,
                   f'off upright {_num(p.goal_distance, ".2f")} rad',
+                  f'metric {_num(p.best_metric, ".3f")}',
                   f'{p.children_simulated} children']
     elif p.phase == 'refinement':
         total = f'/{p.iteration_limit}' if p.iteration_limit > 0 else ''
-        parts += [f'iteration {p.iteration}{total}',
+        parts += [f'iteration {p.iteration}{total}', elapsed,
                   f'violation {_num(p.constraint_violation, ".1e")}',
                   f'cost {_num(p.cost, ".4g")}']
     elif p.phase == 'checks':
-        parts.append(f'checking the plan (depth {p.depth})')
-    elif p.phase == 'feedback_design':
-        parts.append(f'designing its feedback (depth {p.depth})')
-    parts.append(f'{p.elapsed:.1f} s')
+        parts += [f'plan of depth {p.depth}', elapsed]
+    else:
+        parts += [f'LQR along the plan of depth {p.depth}', elapsed]
     return '  '.join(parts)
 
 
