@@ -49,14 +49,31 @@ class ActionProbe:
         return g
 
     def send(self, goal, feedback=None, timeout=60.0):
-        """The goal handle (accepted or not)."""
+        """The goal handle (accepted or not). As plan_client does, a
+        request left unanswered for 2 s is sent again (new goal id): one
+        sent right after discovery can be lost."""
         def on_feedback(msg):
             if feedback is not None:
                 feedback.append((time.monotonic(), msg.feedback))
-        future = self.client.send_goal_async(goal,
-                                             feedback_callback=on_feedback)
-        self.probe.wait_for(future.done, timeout, 'the goal response')
-        return future.result()
+        sent = []
+
+        def send_once():
+            sent.append(self.client.send_goal_async(
+                goal, feedback_callback=on_feedback))
+        send_once()
+        resend_at = time.monotonic() + 2.0
+
+        def answer():
+            nonlocal resend_at
+            done = [f.result() for f in sent if f.done()]
+            accepted = [h for h in done if h.accepted]
+            if accepted or (done and len(done) == len(sent)):
+                return (accepted or done)[0]
+            if not done and time.monotonic() > resend_at and len(sent) < 5:
+                send_once()
+                resend_at = time.monotonic() + 2.0
+            return None
+        return self.probe.wait_for(answer, timeout, 'the goal response')
 
     def result(self, handle, timeout=300.0):
         future = handle.get_result_async()
@@ -249,8 +266,8 @@ def test_plan_client_in_a_pipe_prints_progress_and_summary(launch):
                         '--nodes-per-depth', '1500'], name='client')
     assert c.wait(timeout=300.0) == 0, c.describe() + planner.describe()
     text = c.output()
-    progress = re.findall(r'^progress: search .*depth (\d+)/200 .*children '
-                          r'.* s$', text, re.M)
+    progress = re.findall(r'^progress: search  depth (\d+)/200  [\d.]+ s  '
+                          r'.* children$', text, re.M)
     assert progress, text
     assert re.search(r'^progress: checks ', text, re.M), text
     assert '\r' not in text and '\x1b' not in text   # no terminal codes

@@ -171,6 +171,7 @@ def test_setup_second_run_does_nothing():
     assert 'up to date (requirements.txt and constraints.txt unchanged)' in out, out
     assert 'nothing to repair' in out, out
     assert 'nothing to rebuild' in out, out
+    assert 'up to date (numba sources unchanged)' in out, out
     assert 'building:' not in out and 'Starting >>>' not in out, out
     assert _installed_state() == before, 'the second setup run touched installed files'
     assert seconds < 30, f'a no-op setup took {seconds:.1f} s'
