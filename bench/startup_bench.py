@@ -18,9 +18,10 @@ time with ``--ros-args --params-file config/<robot>.yaml``):
   controller's ~/stop.
 With ``--cancel N``: N goals on the planner's action (the config's
 request, seeds 1..N), each cancelled once the feedback says the search is
-at depth 5 (mid-search: the searches of the configs take tens of depths);
-prints the time from the cancel request to the CANCELED result, as the
-client sees it (DDS round trips included).
+at depth 5 (mid-search: the searches of the configs take tens of depths),
+or with ``--cancel-in feedback_design`` (or ``checks``) once that phase
+began (then with the config's own seed, whose search succeeds); prints the time from the cancel request to the CANCELED result, as
+the client sees it (DDS round trips included).
 
 ``--cache cold`` points NUMBA_CACHE_DIR at an empty directory: what a first
 run costs without ``make setup``'s precompile step. Every run uses its own
@@ -158,7 +159,7 @@ def phase_times(ctx, timeout=600.0):
     return runs, end, count[0]
 
 
-def cancel_latencies(n, ctx, timeout=120.0):
+def cancel_latencies(n, ctx, phase='search', timeout=300.0):
     """Seconds from each cancel request to its CANCELED result."""
     import rclpy
     from action_msgs.msg import GoalStatus
@@ -179,14 +180,19 @@ def cancel_latencies(n, ctx, timeout=120.0):
     until(client.server_is_ready, 'the action server')
     out = []
     for k in range(n):
-        goal = A.Goal(seed=k + 1)
-        depth = []
+        # (after the search: the config's own seed, whose search succeeds)
+        goal = A.Goal(seed=k + 1 if phase == 'search' else 0)
+        seen = []
         send = client.send_goal_async(
-            goal, feedback_callback=lambda m: depth.append(m.feedback.depth))
+            goal, feedback_callback=lambda m: seen.append(m.feedback))
         until(send.done, 'the goal response')
         handle = send.result()
         result = handle.get_result_async()
-        until(lambda: depth and depth[-1] >= 5, 'search feedback')
+        code = {'search': A.Feedback.PHASE_SEARCH,
+                'checks': A.Feedback.PHASE_CHECKS,
+                'feedback_design': A.Feedback.PHASE_FEEDBACK_DESIGN}[phase]
+        until(lambda: seen and seen[-1].phase == code and (
+            phase != 'search' or seen[-1].depth >= 5), f'{phase} feedback')
         t0 = time.monotonic()
         handle.cancel_goal_async()
         until(result.done, 'the result')
@@ -204,6 +210,8 @@ def main(argv=None):
     ap.add_argument('--cache', choices=('warm', 'cold'), default='warm')
     ap.add_argument('--requests', type=int, default=3)
     ap.add_argument('--cancel', type=int, default=0)
+    ap.add_argument('--cancel-in', default='search',
+                    choices=('search', 'checks', 'feedback_design'))
     ap.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
     args = ap.parse_args(argv)
     config = REPO / 'config' / f'{args.robot}.yaml'
@@ -238,7 +246,7 @@ def main(argv=None):
             up = wait_for(log, ready, proc, 600.0) - t0
             reqs = requests(name, node_name, args.requests, ctx)
             phases = phase_times(ctx) if name == 'planner' else None
-            cancels = (cancel_latencies(args.cancel, ctx)
+            cancels = (cancel_latencies(args.cancel, ctx, args.cancel_in)
                        if name == 'planner' and args.cancel else [])
         finally:
             proc.send_signal(2)
@@ -273,7 +281,8 @@ def main(argv=None):
                   f'{end:.2f} s, {count} feedback messages '
                   f'({count / end:.1f} per s)')
         if cancels:
-            print(f'# cancel -> CANCELED result, s ({len(cancels)} goals): '
+            print(f'# cancel in {args.cancel_in} -> CANCELED result, s '
+                  f'({len(cancels)} goals): '
                   + ' '.join(f'{c:.3f}' for c in cancels)
                   + f'; median {statistics.median(cancels):.3f}, max '
                   f'{max(cancels):.3f}')

@@ -8,11 +8,12 @@
 #   3. pip       pip install -r requirements.txt -c constraints.txt
 #   4. cmake     rewrite the ROS wheels' build-machine paths in .venv/share/**/*.cmake
 #   5. colcon    colcon build of the packages in src/ whose build inputs changed
-#   6. link      .pth for the symlink-installed Python packages; executables in .venv/bin
+#   6. link      .pth for the symlink-installed Python packages; executables in .venv/bin;
+#                .venv/bin/activate also sets AMENT_PREFIX_PATH, CMAKE_PREFIX_PATH, NUMBA_CACHE_DIR
 #   7. smoke     after a build: every package found in the ament index, imports, interfaces load
 #   8. numba     compile every numba kernel into the on-disk cache (tools/warm_numba.py), so
 #                that no node compiles at start-up or on its first request; keyed by the
-#                cache directory setup_env.sh names (a hash of the numba sources)
+#                cache directory .venv/bin/activate names (a hash of the numba sources)
 #
 # Any failure stops the script with a message naming the step.
 # Environment: PYTHON (default python3.11, else python3), TSPFL_VENV (default <repo>/.venv).
@@ -132,6 +133,7 @@ fi
 # --------------------------------------------------------------------------
 step link "Python path and executables"
 "$PY" tools/setup_helpers.py link "$VENV"
+"$PY" tools/setup_helpers.py activate "$VENV" "$ROOT"
 if [ -n "$CHANGED" ]; then
     step smoke "checking the rebuilt workspace"
     env AMENT_PREFIX_PATH="$VENV" "$PY" tools/setup_helpers.py smoke "$VENV"
@@ -142,8 +144,9 @@ fi
 
 # --------------------------------------------------------------------------
 step numba "numba kernels in the on-disk cache"
-NUMBA_DIR="$(env -u NUMBA_CACHE_DIR bash -c 'source setup_env.sh >/dev/null && echo "$NUMBA_CACHE_DIR"')"
-[ -n "$NUMBA_DIR" ] || fail "setup_env.sh did not name a NUMBA_CACHE_DIR"
+# (the cache directory the venv's activate names: a hash of the numba sources)
+NUMBA_DIR="$(env -u NUMBA_CACHE_DIR bash -c 'source "$1/bin/activate" >/dev/null && echo "${NUMBA_CACHE_DIR:-}"' _ "$VENV")"
+[ -n "$NUMBA_DIR" ] || fail "$VENV/bin/activate does not set NUMBA_CACHE_DIR"
 # (numba also checks each cached function against its source file's time
 # stamp and size: a checkout that only touches the files recompiles too)
 NUMBA_STAMPS="$(grep -rl --include='*.py' 'import numba' src | LC_ALL=C sort | xargs stat -c '%n %Y %s')"
@@ -151,8 +154,9 @@ NUMBA_KEY="$(sha_of "$NUMBA_DIR" "$NUMBA_STAMPS" constraints.txt tools/warm_numb
 if [ "$(cat "$STAMPS/numba" 2>/dev/null || true)" = "$NUMBA_KEY" ] && [ -d "$NUMBA_DIR" ]; then
     echo "    up to date (numba sources unchanged)"
 else
-    env -u NUMBA_CACHE_DIR bash -c 'source setup_env.sh >/dev/null && exec python tools/warm_numba.py'
+    env -u NUMBA_CACHE_DIR bash -c 'source "$1/bin/activate" >/dev/null && exec python tools/warm_numba.py' _ "$VENV"
     echo "$NUMBA_KEY" > "$STAMPS/numba"
 fi
 
-step done "setup complete in $SECONDS s. Enter the environment with:  source setup_env.sh"
+if [ "$VENV" = "$ROOT/.venv" ]; then ACTIVATE=".venv/bin/activate"; else ACTIVATE="$VENV/bin/activate"; fi
+step done "setup complete in $SECONDS s. Enter the environment with:  source $ACTIVATE"

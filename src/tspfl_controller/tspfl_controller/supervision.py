@@ -1,6 +1,6 @@
 """When the controller re-plans, and when it stops trusting its law (no rclpy).
 
-Plans ride the torque limits and the chain is chaotic (CALIBRATION.md), so
+Plans ride the torque limits and the chain is chaotic (docs/design.md), so
 tracking can be lost for good; the controller then asks the planner for a
 new plan from the actual state. :class:`ReplanMonitor` decides when, from
 the tracking error and the recent share of saturated control cycles. A
@@ -74,6 +74,21 @@ class ReplanMonitor:
         self._sat.clear()
         self._sat_count = 0
         self._over_since = None
+
+    def request(self, t: float, reason: str) -> Optional[str]:
+        """A re-plan asked for by the caller (e.g. the chain left the
+        hold's region): ``reason`` if re-planning is on and the attempts
+        and ``min_interval`` allow one now (it counts as an attempt), else
+        None."""
+        s = self.settings
+        if not s.enabled or self.attempts >= s.max_attempts:
+            return None
+        if self.last_request is not None and \
+                t - self.last_request < s.min_interval:
+            return None
+        self.attempts += 1
+        self.last_request = t
+        return reason
 
     def saturated_share(self) -> float:
         return self._sat_count / len(self._sat) if self._sat else 0.0

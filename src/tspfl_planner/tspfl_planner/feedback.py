@@ -3,8 +3,8 @@
 Tracking a plan with PD on y alone leaves the system's other 2n - p state
 dimensions without feedback (the passive joints above all: PAPAA has two
 and a one-dimensional null space, PAPAP three and none), and in this
-chaotic system they drift off the plan within a second or two (README,
-"Why PAPAA loses tracking"). So the planner also designs, for each plan,
+chaotic system they drift off the plan within a second or two
+(docs/planner.md, "The plan's own feedback"). So the planner also designs, for each plan,
 the task acceleration's feedback on the whole state:
 
     v = y_d'' - K_k [q - q_d; q' - q_d']       (k: the control period)
@@ -114,12 +114,12 @@ def stack_references(refs) -> dict:
             for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
 
 
-def lqr_gains(A, B, Q, R, should_stop=None) -> np.ndarray:
+def lqr_gains(A, B, Q, R, terminal=None, should_stop=None) -> np.ndarray:
     """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
     B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
-    terminal cost x' Q x (A (k, s, s), B (k, s, m), R (k, m, m)), by the
-    backward Riccati recursion."""
-    S = Q.copy()
+    terminal cost x' terminal x (default Q; A (k, s, s), B (k, s, m),
+    R (k, m, m)), by the backward Riccati recursion."""
+    S = Q.copy() if terminal is None else np.array(terminal, dtype=float)
     K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
     for k in range(A.shape[0] - 1, -1, -1):
         if k % 200 == 0:

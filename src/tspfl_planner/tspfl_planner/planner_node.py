@@ -35,6 +35,7 @@ from tspfl_msgs.srv import PlanSwingUp
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.balanced import BalanceOptions
 from tspfl_planner.busy import BusySlot
 from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
@@ -44,7 +45,9 @@ from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     plan_swing_up, validate_start)
 from tspfl_planner.progress import ProgressRelay, cancel_message
 from tspfl_planner.progress_msgs import progress_to_feedback
+from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
+from tspfl_planner.shooting import ShootingOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import run_node
@@ -72,7 +75,8 @@ SEARCH_DESCRIPTIONS = {
     'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
            "(Theorem 1, the paper's)",
     'action_grid': "'least_torque' (grid centred per node on its least-torque"
-                   " action) or 'fixed' (the paper's)",
+                   " action), 'feasible' (that grid stretched per node to the "
+                   "torque-feasible extent) or 'fixed' (the paper's)",
     'action_half_width': 'rad/s^2 and m/s^2 per task coordinate: half width '
                          'of the action grid',
     'damping': 'lambda of the damped pseudo-inverse near rank loss',
@@ -80,8 +84,9 @@ SEARCH_DESCRIPTIONS = {
                      'in [0, 1)',
     'pruning_alpha': 'alpha of Algorithm 2, in (0, 1]',
     'energy_weight': 'metric weight of |E - E_goal| / E_goal',
-    'energy': "E in the metric: 'total' (the paper's) or 'com' (the energy "
-              "of the COM's motion alone: whirling links do not count)",
+    'energy': "E in the metric: 'total' (the paper's), 'com' (the energy "
+              "of the COM's motion alone: whirling links do not count) or "
+              "'both' (their mean)",
     'posture_weight': 'metric weight of the base-weighted |q_i| / pi, i >= 2',
     'whirl_limit': 'forbid |q_i| > pi (i >= 2) along every step',
     'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '
@@ -97,7 +102,9 @@ SEARCH_DESCRIPTIONS = {
                    'the goal energy (0 = the paper\'s metric)',
 }
 GOAL_DESCRIPTIONS = {
-    'level': 'goal level searched for by default: 1, 2 or 3',
+    'level': 'goal level planned for by default: 1, 2, 3 or 4 (balanced: '
+             'the search, then trajectory optimization to the upright at '
+             'rest)',
     'theta_tolerance': 'rad, |theta_com - pi| accepted as upright',
     'radius_fraction': 'of the straight chain r_com, least accepted r_com',
     'straight_tolerance': 'rad, |q_i| (i >= 2) accepted as straight (level 3)',
@@ -121,6 +128,36 @@ FEEDBACK_DESCRIPTIONS = {
                       'problem well posed where torque costs nothing)',
 }
 
+REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
+    'interval': 's, each optimized torque is held this long',
+    'substeps': 'RK4 steps per interval in the final solve',
+    'coarse_substeps': 'RK4 steps per interval in the first solves '
+                       '(cheaper; the final solve uses substeps)',
+    'torque_margin': 'fraction of each torque limit the optimized motion '
+                     'leaves to feedback, in [0, 1)',
+    'rate_weight': 's^2/rad^2, cost weight of the absolute link rates',
+    'tolerance': "IPOPT's convergence tolerance",
+    'max_iterations': 'IPOPT iterations per solve',
+    'threads': "threads evaluating the intervals' derivatives",
+    'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
+               'the base within +-2 pi (the COM rises once)',
+    'linear_duration': 's, horizon of the straight-line guess',
+    'guesses': "warm starts tried in order: 'search' (the search's plan) "
+               "and 'linear' (a straight line to the upright)",
+    'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
+                       'motion (0 = none)',
+    'bound_margin': 'rad kept inside the unwound bounds for the tracking '
+                    'error',
+}
+BALANCE_DESCRIPTIONS = {    # balance.* (goal level 4 only)
+    'hold_time': 's of balancing after the plan in the closed-loop check',
+    'hold_region': 'rad and rad/s: the controller balances while every '
+                   '|q_i - q_i*| and |q_i\'| stays below this',
+    'q_weight': '1/rad^2, LQR cost of joint-angle error (plan and hold)',
+    'dq_weight': 's^2/rad^2, LQR cost of joint-rate error',
+    'torque_weight': '1/(N m)^2, LQR cost of feedback torque',
+}
+
 GAIN_DESCRIPTIONS = {
     'kp': '1/s^2, PD on the task coordinates y (closed-loop check)',
     'kd': '1/s, PD on y',
@@ -136,7 +173,9 @@ REQUEST_OVERRIDES = ('depth_limit', 'actions_per_dim', 'nodes_per_depth',
 
 
 def _ros_value(x):
-    return list(map(float, x)) if isinstance(x, tuple) else x
+    if isinstance(x, tuple):
+        return [v if isinstance(v, str) else float(v) for v in x]
+    return x
 
 
 class PlannerNode(Node):
@@ -161,6 +200,7 @@ class PlannerNode(Node):
         # check the parameters now, so a bad config fails at start-up, and
         # compile before serving: a request is answered as fast as the next
         self._defaults()
+        self._balance_options()
         t_warm = time.monotonic()
         self._warm_up()
         t_warm = time.monotonic() - t_warm
@@ -210,6 +250,18 @@ class PlannerNode(Node):
                                    VERIFY_DESCRIPTIONS)).validate()
         return opts, verify
 
+    def _balance_options(self) -> BalanceOptions:
+        """BalanceOptions (goal level 4) from the node's parameters."""
+        shooting = ShootingOptions(**self._declare_group(
+            'refine', ShootingOptions(), REFINE_DESCRIPTIONS))
+        refine = self._declare_group('refine', RefineOptions(),
+                                     REFINE_DESCRIPTIONS)
+        refine['guesses'] = tuple(refine['guesses'])
+        return BalanceOptions(
+            refine=RefineOptions(shooting=shooting, **refine),
+            **self._declare_group('balance', BalanceOptions(),
+                                  BALANCE_DESCRIPTIONS)).validate()
+
     def _warm_up(self):
         """Compile the kernels now (or load them from numba's cache, filled
         by ``make setup``), not on the first request."""
@@ -238,9 +290,9 @@ class PlannerNode(Node):
         if t > 0:
             overrides['max_time'] = t
         if req.goal_level != 0:
-            if req.goal_level not in (1, 2, 3):
-                raise ValueError(f'goal_level: must be 0 (default), 1, 2 or '
-                                 f'3, got {req.goal_level}')
+            if req.goal_level not in (1, 2, 3, 4):
+                raise ValueError(f'goal_level: must be 0 (default), 1, 2, 3 '
+                                 f'or 4, got {req.goal_level}')
             overrides['goal'] = GoalSpec(**{**opts.goal.__dict__,
                                             'level': int(req.goal_level)})
         try:
@@ -343,7 +395,10 @@ class PlannerNode(Node):
         outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
                                 verify=verify, params=self.chain,
                                 should_stop=should_stop,
-                                attempts=max(1, attempts), progress=progress)
+                                attempts=max(1, attempts),
+                                balance=self._balance_options(),
+                                log=self.get_logger().info,
+                                progress=progress)
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message

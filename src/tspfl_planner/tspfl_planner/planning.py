@@ -12,6 +12,8 @@ import numpy as np
 
 from tspfl_controller.tracking import TrackingGains
 from tspfl_planner import kernels
+from tspfl_planner.balanced import BalanceOptions, attempt_balanced
+from tspfl_planner.goals import LEVEL_BALANCED
 from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
 from tspfl_planner.progress import Cancelled, poll, report
@@ -67,7 +69,8 @@ class PlanOutcome:
     plan: Optional[Plan]
     level: int                         # goal level the plan reached
     segments: Optional[SegmentReport] = None
-    closed_loop: Optional[ClosedLoopReport] = None
+    closed_loop: Optional[object] = None   # ClosedLoopReport, or a
+    #                      balanced.BalanceReport for goal level 4
     planning_time: float = 0.0         # s, search plus verification
     seed: int = 0                      # the seed of the returned plan
 
@@ -91,7 +94,8 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   verify: VerifyOptions = VerifyOptions(),
                   params: Optional[kernels.ChainParams] = None,
                   should_stop=None, attempts: int = 1,
-                  progress=None) -> PlanOutcome:
+                  balance: BalanceOptions = BalanceOptions(),
+                  log=None, progress=None) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
@@ -102,18 +106,27 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     lasts; each attempt is a function of its seed (how many attempts fit
     in the budget depends on the machine).
 
+    Goal level 4 (balanced) runs balanced.attempt_balanced instead: the
+    search to level 1 as a warm start, the refinement to the upright at
+    rest (``balance``), the segment check and check (b) with the hold.
+    ``log`` gets one-line notes (e.g. a first compile of the refinement's
+    functions).
+
     ``should_stop()`` (optional) cancels: polled within the search's depths,
     between the phases and within the checks and the feedback design. A
     cancelled request is answered ERROR_NO_PLAN, its message saying
     'cancelled' and where; without a plan once the search had ended.
     ``progress`` (optional) is called with a ``progress.PlanProgress`` from
-    the search (after every batch), and as each later phase begins; its
-    ``elapsed`` counts from this call and its ``attempt`` from 1.
+    the search (after every batch), the refinement (every iteration), and
+    as each later phase begins; its ``elapsed`` counts from this call and
+    its ``attempt`` from 1.
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
     opts.validate()
     verify.validate()
+    if opts.goal.level >= LEVEL_BALANCED:
+        balance.validate()
     if attempts < 1:
         raise ValueError(f'attempts: must be >= 1, got {attempts}')
     outcome, used = None, seed
@@ -125,10 +138,15 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
         hook = None if progress is None else (
             lambda p, k=k: progress(replace(
                 p, attempt=k + 1, elapsed=time.perf_counter() - t0)))
+        sub = opts.with_overrides(max_time=max(left, 1e-3))
         try:
-            outcome = _attempt(robot, q0, dq0, opts.with_overrides(
-                max_time=max(left, 1e-3)), used, verify, params,
-                should_stop, hook)
+            if opts.goal.level >= LEVEL_BALANCED:
+                outcome = _attempt_balanced(robot, q0, dq0, sub, used,
+                                            verify, balance, params,
+                                            should_stop, log, hook)
+            else:
+                outcome = _attempt(robot, q0, dq0, sub, used, verify,
+                                   params, should_stop, hook)
         except Cancelled as exc:
             outcome = PlanOutcome(False, ERROR_NO_PLAN, f'cancelled {exc}',
                                   None, 0)
@@ -199,6 +217,27 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
                 f'{found}; segments verified; closed loop reached '
                 f'level {cl.level} at t = {cl.time_reached:.2f} s',
                 segments=seg, closed_loop=cl)
+
+
+_BALANCED_CODES = {'ok': ERROR_NONE, 'refine_failed': ERROR_NO_PLAN,
+                   'segments': ERROR_VERIFICATION_FAILED,
+                   'feedback': ERROR_CLOSED_LOOP_FAILED,
+                   'closed_loop': ERROR_CLOSED_LOOP_FAILED}
+
+
+def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
+                      should_stop, log, progress=None):
+    t0 = time.perf_counter()
+    a = attempt_balanced(robot, q0, dq0, opts, seed, verify, balance,
+                         params=params, should_stop=should_stop, log=log,
+                         progress=progress)
+    code = _BALANCED_CODES[a.code]
+    if a.code == 'refine_failed' and \
+            time.perf_counter() - t0 >= opts.max_time:
+        code = ERROR_TIMEOUT
+    return PlanOutcome(a.code == 'ok', code, a.message, a.plan, a.level,
+                       segments=a.segments, closed_loop=a.closed_loop,
+                       planning_time=time.perf_counter() - t0)
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
