@@ -297,3 +297,37 @@ def test_plan_client_ctrl_c_cancels_the_goal(launch):
                         '--quiet'], name='next')
     assert c.wait(timeout=300.0) == 0, c.describe() + planner.describe()
     assert 'progress:' not in c.output()
+
+
+def test_balanced_goal_reports_and_cancels_its_refinement(launch,
+                                                           action_probe):
+    """Goal level 4: feedback from the refinement (its iterations), and a
+    cancel during the refinement answers CANCELED."""
+    from action_msgs.msg import GoalStatus
+    planner = start_planner(launch, *PA)
+    p = action_probe
+    p.wait_for_server()
+    F = p.Action.Feedback
+    feedback = []
+    handle = p.send(p.goal(seed=1, goal_level=4), feedback)
+    assert handle.accepted
+    p.probe.wait_for(
+        lambda: len([fb for _, fb in feedback
+                     if fb.phase == F.PHASE_REFINEMENT]) >= 3, 240.0,
+        'three refinement feedback messages', on_timeout=planner.describe)
+    handle.cancel_goal_async()
+    answer = p.result(handle, timeout=120.0)
+    assert answer.status == GoalStatus.STATUS_CANCELED, \
+        answer.result.message + planner.describe()
+    assert answer.result.error_code == p.Action.Result.ERROR_CANCELED
+    refining = [fb for _, fb in feedback if fb.phase == F.PHASE_REFINEMENT]
+    iterations = [fb.iteration for fb in refining]
+    assert iterations == sorted(iterations)
+    # the search came first, and the depth it reached stays in the
+    # refinement's feedback (the last search feedback may be older)
+    first = next(i for i, (_, fb) in enumerate(feedback)
+                 if fb.phase == F.PHASE_REFINEMENT)
+    assert feedback[0][1].phase == F.PHASE_SEARCH and first > 0
+    assert refining[0].depth >= feedback[first - 1][1].depth > 0
+    assert all(fb.depth == refining[0].depth for fb in refining)
+    assert planner.is_running()

@@ -299,3 +299,33 @@ def test_cancel_messages_say_where():
     assert cancel_message(0.2, None, 'invalid request: x') == \
         'cancelled after 0.20 s, (invalid request: x)'
     assert cancel_message(0.5, None, 'cancelled') == 'cancelled after 0.50 s'
+
+
+def test_balanced_request_reports_its_refinement(acrobot):
+    """Goal level 4: the search to level 1, then the refinement's
+    iterations (phase 'refinement': iteration, violation, cost), then the
+    checks."""
+    from tspfl_planner.balanced import BalanceOptions
+    from tspfl_planner.goals import LEVEL_BALANCED
+    from tspfl_planner.planning import plan_swing_up
+    from tspfl_planner.refine import RefineOptions
+    reports = []
+    out = plan_swing_up(
+        acrobot, np.zeros(2), np.zeros(2),
+        _opts(goal=_opts().goal.__class__(level=LEVEL_BALANCED)), seed=1,
+        balance=BalanceOptions(refine=RefineOptions(guesses=('linear',))),
+        progress=reports.append)
+    assert out.success, out.message
+    phases = [p.phase for p in reports]
+    firsts = [ph for i, ph in enumerate(phases) if i == 0
+              or phases[i - 1] != ph]
+    assert firsts == ['search', 'refinement', 'checks', 'feedback_design',
+                      'checks']
+    refining = [p for p in reports if p.phase == 'refinement']
+    iterations = [p.iteration for p in refining]
+    assert iterations[0] == 0 and iterations == sorted(iterations)
+    assert iterations[-1] > 1
+    last = refining[-1]
+    assert math.isfinite(last.constraint_violation) and \
+        math.isfinite(last.cost)
+    assert last.depth == reports[phases.index('refinement') - 1].depth
