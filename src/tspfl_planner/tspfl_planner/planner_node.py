@@ -39,7 +39,7 @@ from tspfl_planner.balanced import BalanceOptions
 from tspfl_planner.busy import BusySlot
 from tspfl_planner.conversions import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
-from tspfl_planner.goals import GoalSpec
+from tspfl_planner.goals import LEVEL_BALANCED, GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
@@ -47,7 +47,7 @@ from tspfl_planner.progress import ProgressRelay, cancel_message
 from tspfl_planner.progress_msgs import progress_to_feedback
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
-from tspfl_planner.shooting import ShootingOptions
+from tspfl_planner.shooting import IntervalFunctions, ShootingOptions
 from tspfl_sim.model import Robot
 from tspfl_sim.robot_params import declare_robot
 from tspfl_sim.spinning import run_node
@@ -139,6 +139,9 @@ REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
     'tolerance': "IPOPT's convergence tolerance",
     'max_iterations': 'IPOPT iterations per solve',
     'threads': "threads evaluating the intervals' derivatives",
+    'feasible_tolerance': 'rad and rad/s: a solve stops at the first '
+                          'iterate whose knot defects are all below this '
+                          '(0 = run IPOPT to its own optimality test)',
     'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
                'the base within +-2 pi (the COM rises once)',
     'linear_duration': 's, horizon of the straight-line guess',
@@ -146,6 +149,8 @@ REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
                "and 'linear' (a straight line to the upright)",
     'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
                        'motion (0 = none)',
+    'stage_tolerance': 'rad and rad/s: knot defects at which the first '
+                       'solves stop (they only warm-start the next)',
     'bound_margin': 'rad kept inside the unwound bounds for the tracking '
                     'error',
 }
@@ -266,6 +271,14 @@ class PlannerNode(Node):
         """Compile the kernels now (or load them from numba's cache, filled
         by ``make setup``), not on the first request."""
         kernels.warm_up(self.chain)
+        opts, _ = self._defaults()
+        if opts.goal.level >= LEVEL_BALANCED:
+            # the refinement's compiled functions (built once per robot)
+            refine = self._balance_options().refine
+            for substeps in {refine.shooting.substeps,
+                             refine.coarse_substeps}:
+                IntervalFunctions(self.robot, refine.shooting.interval,
+                                  substeps, log=self.get_logger().info)
 
     def options_for(self, req):
         """(q0, dq0, SearchOptions, seed, VerifyOptions) for a request, or
