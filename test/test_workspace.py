@@ -200,5 +200,6 @@ def test_setup_second_run_does_nothing():
     assert 'up to date (requirements.txt and constraints.txt unchanged)' in out, out
     assert 'nothing to repair' in out, out
     assert 'nothing to rebuild' in out, out
+    assert 'up to date (numba sources unchanged)' in out, out
     assert 'building:' not in out and 'Starting >>>' not in out, out
     assert _installed_state() == before, 'the second setup run touched installed files'

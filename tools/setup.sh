@@ -11,6 +11,9 @@
 #   6. link      .pth for the symlink-installed Python packages; executables in .venv/bin;
 #                .venv/bin/activate also sets AMENT_PREFIX_PATH, CMAKE_PREFIX_PATH, NUMBA_CACHE_DIR
 #   7. smoke     after a build: every package found in the ament index, imports, interfaces load
+#   8. numba     compile every numba kernel into the on-disk cache (tools/warm_numba.py), so
+#                that no node compiles at start-up or on its first request; keyed by the
+#                cache directory .venv/bin/activate names (a hash of the numba sources)
 #
 # Any failure stops the script with a message naming the step.
 # Environment: PYTHON (default python3.11, else python3), TSPFL_VENV (default <repo>/.venv).
@@ -137,6 +140,22 @@ if [ -n "$CHANGED" ]; then
     # Only now are the packages recorded as built: a failed check rebuilds them next time.
     # shellcheck disable=SC2086
     "$PY" tools/setup_helpers.py record-packages "$VENV" "$STAMPS/colcon" "${COLCON_ARGS[*]}" $CHANGED
+fi
+
+# --------------------------------------------------------------------------
+step numba "numba kernels in the on-disk cache"
+# (the cache directory the venv's activate names: a hash of the numba sources)
+NUMBA_DIR="$(env -u NUMBA_CACHE_DIR bash -c 'source "$1/bin/activate" >/dev/null && echo "${NUMBA_CACHE_DIR:-}"' _ "$VENV")"
+[ -n "$NUMBA_DIR" ] || fail "$VENV/bin/activate does not set NUMBA_CACHE_DIR"
+# (numba also checks each cached function against its source file's time
+# stamp and size: a checkout that only touches the files recompiles too)
+NUMBA_STAMPS="$(grep -rl --include='*.py' 'import numba' src | LC_ALL=C sort | xargs stat -c '%n %Y %s')"
+NUMBA_KEY="$(sha_of "$NUMBA_DIR" "$NUMBA_STAMPS" constraints.txt tools/warm_numba.py)"
+if [ "$(cat "$STAMPS/numba" 2>/dev/null || true)" = "$NUMBA_KEY" ] && [ -d "$NUMBA_DIR" ]; then
+    echo "    up to date (numba sources unchanged)"
+else
+    env -u NUMBA_CACHE_DIR bash -c 'source "$1/bin/activate" >/dev/null && exec python tools/warm_numba.py' _ "$VENV"
+    echo "$NUMBA_KEY" > "$STAMPS/numba"
 fi
 
 if [ "$VENV" = "$ROOT/.venv" ]; then ACTIVATE=".venv/bin/activate"; else ACTIVATE="$VENV/bin/activate"; fi

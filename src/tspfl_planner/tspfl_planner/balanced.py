@@ -32,6 +32,7 @@ from tspfl_controller.balance import (HoldLaw, TorqueFeedbackLaw,
 from tspfl_planner.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
                                  goal_levels, upright_deviation)
 from tspfl_planner.plan import densify
+from tspfl_planner.progress import report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import verify_segments
@@ -216,20 +217,34 @@ class BalancedAttempt:
 
 def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                      verify, balance: BalanceOptions, params=None,
-                     should_stop=None, log=None) -> BalancedAttempt:
+                     should_stop=None, log=None,
+                     progress=None) -> BalancedAttempt:
     """One level-4 attempt (module docstring); ``opts.max_time`` bounds
-    search and refinement together."""
+    search and refinement together. ``progress`` (optional) gets a
+    ``progress.PlanProgress`` from the search, every refinement iteration
+    and as each check begins."""
     t0 = time.perf_counter()
     balance.validate()
     level1 = replace(opts.goal, level=LEVEL_COM_UPRIGHT)
     result = search(robot, q0, dq0, opts.with_overrides(goal=level1),
-                    seed=seed, params=params, should_stop=should_stop)
+                    seed=seed, params=params, should_stop=should_stop,
+                    progress=progress)
     warm = densify(robot, result, params) if result.found else None
     left = opts.max_time - (time.perf_counter() - t0)
+    done = dict(depth=result.stats.depth_reached,
+                depth_limit=opts.depth_limit,
+                children_simulated=result.stats.children_simulated)
+
+    def refining(iteration, violation, cost):
+        # (iterations are counted over all of the refinement's solves: no
+        # single cap applies)
+        report(progress, phase='refinement', iteration=iteration,
+               constraint_violation=violation, cost=cost, **done)
+    report(progress, phase='refinement', **done)
     ref = refine(robot, q0, dq0, warm.trajectory if warm else None,
                  options=balance.refine, search_options=opts,
                  stats=result.stats, should_stop=should_stop,
-                 max_time=left, log=log)
+                 progress=refining, max_time=left, log=log)
     found_by = (f'search: {result.message}' if result.found else
                 f'search found no warm start ({result.message})')
     if not ref.found:
@@ -238,6 +253,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                                refinement=ref)
     plan = densify(robot, ref.result, params)
     plan.refinement = ref
+    report(progress, phase='checks', **done)
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
                           tolerance=verify.segment_tolerance)
     head = f'{found_by}; {ref.message}'
@@ -245,6 +261,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
         return BalancedAttempt('segments', f'{head}, but the segment check '
                                f'failed: {seg.message}', plan,
                                ref.result.level, ref, seg)
+    report(progress, phase='feedback_design', **done)
     try:
         attach_feedback(robot, plan, balance, period=verify.control_period,
                         physics_step=verify.fine_step)
@@ -256,6 +273,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                                f'check not run', plan, ref.result.level, ref,
                                seg)
     goal = plan.result.options.goal
+    report(progress, phase='checks', **done)
     cl = check_balanced(robot, plan, physics_step=verify.fine_step,
                         control_period=verify.control_period,
                         hold_time=balance.hold_time, goal=goal)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -16,6 +16,7 @@ from tspfl_planner.balanced import BalanceOptions, attempt_balanced
 from tspfl_planner.goals import LEVEL_BALANCED
 from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.plan import Plan, densify
+from tspfl_planner.progress import Cancelled, poll, report
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
                                   track_in_closed_loop, verify_segments)
@@ -94,7 +95,7 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   params: Optional[kernels.ChainParams] = None,
                   should_stop=None, attempts: int = 1,
                   balance: BalanceOptions = BalanceOptions(),
-                  log=None) -> PlanOutcome:
+                  log=None, progress=None) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
@@ -110,6 +111,15 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     rest (``balance``), the segment check and check (b) with the hold.
     ``log`` gets one-line notes (e.g. a first compile of the refinement's
     functions).
+
+    ``should_stop()`` (optional) cancels: polled within the search's depths,
+    between the phases and within the checks and the feedback design. A
+    cancelled request is answered ERROR_NO_PLAN, its message saying
+    'cancelled' and where; without a plan once the search had ended.
+    ``progress`` (optional) is called with a ``progress.PlanProgress`` from
+    the search (after every batch), the refinement (every iteration), and
+    as each later phase begins; its ``elapsed`` counts from this call and
+    its ``attempt`` from 1.
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)
@@ -125,13 +135,22 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
         if k > 0 and (left <= 0.0 or (should_stop and should_stop())):
             break
         used = seed + k
+        hook = None if progress is None else (
+            lambda p, k=k: progress(replace(
+                p, attempt=k + 1, elapsed=time.perf_counter() - t0)))
         sub = opts.with_overrides(max_time=max(left, 1e-3))
-        if opts.goal.level >= LEVEL_BALANCED:
-            outcome = _attempt_balanced(robot, q0, dq0, sub, used, verify,
-                                        balance, params, should_stop, log)
-        else:
-            outcome = _attempt(robot, q0, dq0, sub, used, verify, params,
-                               should_stop)
+        try:
+            if opts.goal.level >= LEVEL_BALANCED:
+                outcome = _attempt_balanced(robot, q0, dq0, sub, used,
+                                            verify, balance, params,
+                                            should_stop, log, hook)
+            else:
+                outcome = _attempt(robot, q0, dq0, sub, used, verify,
+                                   params, should_stop, hook)
+        except Cancelled as exc:
+            outcome = PlanOutcome(False, ERROR_NO_PLAN, f'cancelled {exc}',
+                                  None, 0)
+            break
         if outcome.success:
             break
     outcome.planning_time = time.perf_counter() - t0
@@ -142,11 +161,20 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     return outcome
 
 
-def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
+def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
+             progress=None):
     t0 = time.perf_counter()
     result = search(robot, q0, dq0, opts, seed=seed, params=params,
-                    should_stop=should_stop)
+                    should_stop=should_stop, progress=progress)
     plan = densify(robot, result, params)
+    stats = result.stats
+
+    def phase(name, what):
+        """Report the phase beginning; raise Cancelled when asked to stop."""
+        report(progress, phase=name, depth=stats.depth_reached,
+               depth_limit=opts.depth_limit,
+               children_simulated=stats.children_simulated)
+        poll(should_stop, f'before {what}')
 
     def done(success, code, message, **kw):
         return PlanOutcome(success, code, message, plan, result.level,
@@ -156,22 +184,28 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop):
         code = ERROR_TIMEOUT if result.stop_reason == 'timeout' \
             else ERROR_NO_PLAN
         return done(False, code, result.message)
+    phase('checks', 'the segment check')
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
-                          tolerance=verify.segment_tolerance)
+                          tolerance=verify.segment_tolerance,
+                          should_stop=should_stop)
     if not seg.ok:
         return done(False, ERROR_VERIFICATION_FAILED,
                     f'{result.message}, but segment check failed: '
                     f'{seg.message}', segments=seg)
-    note = add_feedback(robot, plan, verify, params) \
+    if verify.feedback.enabled:
+        phase('feedback_design', 'the feedback design')
+    note = add_feedback(robot, plan, verify, params, should_stop) \
         if verify.feedback.enabled else ''
     found = f'{result.message} ({note})' if note else result.message
     if not verify.closed_loop:
         return done(True, ERROR_NONE, f'{found}; {seg.message}; '
                     f'closed-loop check not run', segments=seg)
+    phase('checks', 'the closed-loop check')
     cl = track_in_closed_loop(robot, plan, gains=verify.gains,
                               physics_step=verify.fine_step,
                               control_period=verify.control_period,
-                              hold=verify.hold, goal=opts.goal)
+                              hold=verify.hold, goal=opts.goal,
+                              should_stop=should_stop)
     if cl.level < opts.goal.level:
         return done(False, ERROR_CLOSED_LOOP_FAILED,
                     f'{found}, segments verified, but tracking it in '
@@ -192,10 +226,11 @@ _BALANCED_CODES = {'ok': ERROR_NONE, 'refine_failed': ERROR_NO_PLAN,
 
 
 def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
-                      should_stop, log):
+                      should_stop, log, progress=None):
     t0 = time.perf_counter()
     a = attempt_balanced(robot, q0, dq0, opts, seed, verify, balance,
-                         params=params, should_stop=should_stop, log=log)
+                         params=params, should_stop=should_stop, log=log,
+                         progress=progress)
     code = _BALANCED_CODES[a.code]
     if a.code == 'refine_failed' and \
             time.perf_counter() - t0 >= opts.max_time:
@@ -206,7 +241,7 @@ def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
-                 params=None) -> str:
+                 params=None, should_stop=None) -> str:
     """Design the plan's feedback gains (one per ``verify.control_period``)
     and attach them to its trajectory. Returns '' or, where the design
     failed (the plan then goes on without gains: PD on y), why."""
@@ -215,7 +250,8 @@ def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,
         K = design_feedback(robot, traj, plan.task, verify.gains,
                             period=verify.control_period,
                             physics_step=verify.fine_step,
-                            options=verify.feedback, params=params)
+                            options=verify.feedback, params=params,
+                            should_stop=should_stop)
     except np.linalg.LinAlgError as exc:
         return f'no feedback gains: the LQR design failed ({exc}); PD on y'
     if not np.all(np.isfinite(K)):
