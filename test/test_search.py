@@ -242,7 +242,16 @@ def test_goal_levels():
     up[0, 0] = np.pi
     zero = np.zeros((1, n))
     r = 0.5
-    assert goal_levels(g, [np.pi], [r], r, up, zero, np.abs(up))[0] == 3
+    # the upright straight pose at rest: balanced (level 4)
+    assert goal_levels(g, [np.pi], [r], r, up, zero, np.abs(up))[0] == 4
+    # straight and slow but 0.02 rad off the upright, or turning at
+    # 0.1 rad/s: level 3, not 4
+    off = up.copy()
+    off[0, 2] = 0.02
+    assert goal_levels(g, [np.pi], [r], r, off, zero, np.abs(off))[0] == 3
+    slow = np.zeros((1, n))
+    slow[0, 0] = 0.1
+    assert goal_levels(g, [np.pi], [r], r, up, slow, np.abs(up))[0] == 3
     # crumpled: COM above the pivot but r_com small
     assert goal_levels(g, [np.pi], [0.2], r, up, zero, np.abs(up))[0] == 0
     # wound: a joint went round once along the way
@@ -256,7 +265,7 @@ def test_goal_levels():
     fast = np.full((1, n), 2.0)
     assert goal_levels(g, [np.pi], [r], r, up, fast, np.abs(up))[0] == 2
     # angle wrap: -pi is upright too
-    assert goal_levels(g, [-np.pi + 0.01], [r], r, up, zero, np.abs(up))[0] == 3
+    assert goal_levels(g, [-np.pi + 0.01], [r], r, up, zero, np.abs(up))[0] == 4
 
 
 def test_outcome_codes_for_no_plan_and_timeout():
