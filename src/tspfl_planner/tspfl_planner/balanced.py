@@ -248,6 +248,8 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
     found_by = (f'search: {result.message}' if result.found else
                 f'search found no warm start ({result.message})')
     if not ref.found:
+        if warm is not None:
+            warm.refinement = ref       # what the refinement tried
         return BalancedAttempt('refine_failed', f'{found_by}; {ref.message}',
                                warm, result.level if warm else 0,
                                refinement=ref)
