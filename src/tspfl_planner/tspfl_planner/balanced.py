@@ -32,7 +32,7 @@ from tspfl_controller.balance import (HoldLaw, TorqueFeedbackLaw,
 from tspfl_planner.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
                                  goal_levels, upright_deviation)
 from tspfl_planner.plan import densify
-from tspfl_planner.progress import report
+from tspfl_planner.progress import poll, report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import verify_segments
@@ -116,12 +116,14 @@ def attach_feedback(robot: Robot, plan, options: BalanceOptions, *,
 def check_balanced(robot: Robot, plan, *, physics_step: float,
                    control_period: float, hold_time: float,
                    goal, record: bool = False, plant: Optional[Robot] = None,
-                   start_offset=None) -> BalanceReport:
+                   start_offset=None, should_stop=None) -> BalanceReport:
     """Check (b): the plan tracked with its own gains, then held.
 
     ``plant`` (default ``robot``): the robot simulated, e.g. with other
     masses, while the laws keep ``robot``'s plan and gains (the controller
-    not told); ``start_offset`` (n) rad added to the plan's start."""
+    not told); ``start_offset`` (n) rad added to the plan's start.
+    ``should_stop()`` (optional) is polled every 50 control periods:
+    raises progress.Cancelled."""
     traj, hold = plan.trajectory, plan.hold
     law = TorqueFeedbackLaw(robot)
     holder = HoldLaw(robot, hold.position, hold.gain, hold.region)
@@ -143,6 +145,8 @@ def check_balanced(robot: Robot, plan, *, physics_step: float,
     for k in range(total):
         t = k * physics_step
         if k % per == 0:
+            if k % (50 * per) == 0:
+                poll(should_stop, 'during the closed-loop check')
             if t <= plan.duration:
                 out = law(q, dq, traj.at(t))
             else:
@@ -257,13 +261,15 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
     plan.refinement = ref
     report(progress, phase='checks', **done)
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
-                          tolerance=verify.segment_tolerance)
+                          tolerance=verify.segment_tolerance,
+                          should_stop=should_stop)
     head = f'{found_by}; {ref.message}'
     if not seg.ok:
         return BalancedAttempt('segments', f'{head}, but the segment check '
                                f'failed: {seg.message}', plan,
                                ref.result.level, ref, seg)
     report(progress, phase='feedback_design', **done)
+    poll(should_stop, 'before the feedback design')
     try:
         attach_feedback(robot, plan, balance, period=verify.control_period,
                         physics_step=verify.fine_step)
@@ -278,7 +284,8 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
     report(progress, phase='checks', **done)
     cl = check_balanced(robot, plan, physics_step=verify.fine_step,
                         control_period=verify.control_period,
-                        hold_time=balance.hold_time, goal=goal)
+                        hold_time=balance.hold_time, goal=goal,
+                        should_stop=should_stop)
     if cl.level < LEVEL_BALANCED:
         return BalancedAttempt(
             'closed_loop', f'{head}; segments verified, but in closed loop '
