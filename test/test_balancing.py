@@ -169,9 +169,18 @@ def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe, replan):
     assert ns(safe.header.stamp) >= 200_000_000
     assert not any(safe.effort)
     n = states.received
-    probe.wait_for(lambda: states.received >= n + 50, 60,
+    # 0.1 s of sim time on (in lockstep a state is resent until answered,
+    # so arrivals alone do not say the simulator moved)
+    end = ns(safe.header.stamp) + 100_000_000
+    probe.wait_for(lambda: any(ns(m.header.stamp) > end
+                               for m in states.since(n)), 60,
                    'the simulator running on')
-    assert all(not any(m.effort) for m in states.since(n)[5:])
+    # judged on the stamps, not on arrival: on a loaded machine states
+    # published before the switch can still be queued when it is seen
+    # (the effort a state carries is what the period ending there applied)
+    after = [m for m in states.since(n)
+             if ns(m.header.stamp) > ns(safe.header.stamp) + 4_000_000]
+    assert after and all(not any(m.effort) for m in after)
     assert all(m.mode == SAFE for m in modes
                if ns(m.header.stamp) > ns(safe.header.stamp))
     out = ctl.output()
