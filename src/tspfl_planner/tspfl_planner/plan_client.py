@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 
@@ -72,8 +73,13 @@ def plan_to_dict(plan) -> dict:
         'y': [list(p.y) for p in ts.points],
         'y_dot': [list(p.y_dot) for p in ts.points],
         'y_ddot': [list(p.y_ddot) for p in ts.points],
-        # the plan's own feedback: gains (k, p, 2n) row-major, one per
-        # period (empty: none)
+        # the plan's own feedback: gains (k, p, 2n) on the task acceleration
+        # or (k, l, 2n) on the joint torques (feedback_kind), row-major, one
+        # per period (empty: none); the hold of a balanced plan
+        'feedback_kind': plan.feedback_kind,
+        'hold_position': list(plan.hold_position),
+        'hold_gain': list(plan.hold_gain),
+        'hold_period': plan.hold_period,
         'feedback_period': plan.feedback_period,
         'feedback_gains': list(plan.feedback_gains),
         'statistics': {
@@ -83,6 +89,8 @@ def plan_to_dict(plan) -> dict:
             'final_goal_error': st.final_goal_error,
             'goal_level_reached': st.goal_level_reached,
             'max_joint_winding': list(st.max_joint_winding),
+            'com_angle_range': st.com_angle_range,
+            'refine_iterations': st.refine_iterations,
         },
     }
 
@@ -106,6 +114,9 @@ def summary(resp) -> str:
             f'{st.final_r_com_ratio:.2f} of straight',
             'max |q_i| along the plan (rad): '
             + ' '.join(f'{x:.2f}' for x in st.max_joint_winding),
+            f'COM angle range along the plan: {st.com_angle_range:.2f} rad '
+            + ('(circled the pivot)' if st.com_angle_range >= 2 * math.pi
+               else '(did not circle the pivot)'),
             (f"feedback: {len(resp.plan.feedback_gains)} gain values, one "
              f"gain per {resp.plan.feedback_period * 1e3:g} ms (the plan's "
              f"time-varying LQR)" if len(resp.plan.feedback_gains)
