@@ -31,6 +31,9 @@ from typing import List, Optional
 
 import numpy as np
 
+from tspfl_planner.goals import upright_deviation as goal_upright_deviation
+from tspfl_planner.goals import wrap
+
 UPRIGHT_TOLERANCE = 0.02     # rad: "upright" for the arrival and the hold
 HOLD_TARGET = 10.0           # s upright after arrival asked of a balanced run
 REFERENCE_STEP = 1e-3        # s, RK4 step of the dynamics check
@@ -44,22 +47,15 @@ REFERENCE_STEP = 1e-3        # s, RK4 step of the dynamics check
 DYNAMICS_TOLERANCE = 1e-6
 
 
-def wrap(x):
-    """Angle(s) to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(x, float), 2.0 * np.pi)
-
-
 def link_angles(q) -> np.ndarray:
     """Absolute link angles theta (k, n): cumulative sums of q (k, n)."""
     return np.cumsum(np.atleast_2d(np.asarray(q, float)), axis=1)
 
 
 def upright_deviation(q) -> np.ndarray:
-    """(k,) rad: max over links of |wrap(theta_i - pi)|."""
-    th = link_angles(q)
-    if th.shape[1] == 0:
-        return np.zeros(th.shape[0])
-    return np.max(np.abs(wrap(th - np.pi)), axis=1)
+    """(k,) rad: max over links of |wrap(theta_i - pi)| for states q
+    (k, n) or one state (n,) (goals.upright_deviation, per sample)."""
+    return goal_upright_deviation(np.atleast_2d(np.asarray(q, float)))
 
 
 def arrival_index(deviation, tolerance: float = UPRIGHT_TOLERANCE

@@ -30,12 +30,12 @@ import numpy as np
 from tspfl_controller.balance import (HoldLaw, TorqueFeedbackLaw,
                                       joint_tvlqr, upright_hold_gain)
 from tspfl_planner.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
-                                 goal_levels, upright_deviation)
+                                 upright_deviation)
 from tspfl_planner.plan import densify
 from tspfl_planner.progress import poll, report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
-from tspfl_planner.verify import verify_segments
+from tspfl_planner.verify import state_level, verify_segments
 from tspfl_controller.task_space import make_task_space
 from tspfl_sim.chain import chain_params, rk4_steps
 from tspfl_sim.model import Robot
@@ -82,19 +82,10 @@ class BalanceReport:
     final_deviation: float      # rad, largest |theta_i - pi| at the end
     max_torque: np.ndarray      # (n,) N m
     saturated_fraction: float
-    time_reached: Optional[float]   # s, when level 4 was first met
     t: np.ndarray = field(repr=False, default=None)
     q: np.ndarray = field(repr=False, default=None)
     dq: np.ndarray = field(repr=False, default=None)
     tau: np.ndarray = field(repr=False, default=None)
-
-    @property
-    def rms_error(self):        # the task-space report of other plans
-        return np.zeros(0)
-
-    @property
-    def final_theta_error(self) -> float:
-        return self.final_deviation
 
 
 def attach_feedback(robot: Robot, plan, options: BalanceOptions, *,
@@ -139,7 +130,7 @@ def check_balanced(robot: Robot, plan, *, physics_step: float,
     tau = np.zeros(robot.n)
     max_tau = np.zeros(robot.n)
     sat = ctrl = 0
-    inside_since, t_reached = None, None
+    inside_since = None
     logs = ([], [], [], []) if record else None
     t = 0.0
     for k in range(total):
@@ -166,11 +157,9 @@ def check_balanced(robot: Robot, plan, *, physics_step: float,
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             break
         winding = np.maximum(winding, np.abs(q))
-        if t_reached is None and k % per == 0:
-            if _level(goal, com, robot, r_straight, q, dq, winding) \
-                    >= LEVEL_BALANCED:
-                t_reached = t
-    level = _level(goal, com, robot, r_straight, q, dq, winding)
+    finite = np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
+    level = (state_level(goal, com, robot, r_straight, q, dq, winding)
+             if finite else 0)
     end = plan.duration + hold_time
     held = 0.0 if inside_since is None else max(0.0, end - max(
         inside_since, plan.duration))
@@ -179,19 +168,10 @@ def check_balanced(robot: Robot, plan, *, physics_step: float,
         final_deviation=upright_deviation(q) if np.all(np.isfinite(q))
         else math.inf,
         max_torque=max_tau, saturated_fraction=sat / max(ctrl, 1),
-        time_reached=t_reached,
         t=np.array(logs[0]) if record else None,
         q=np.array(logs[1]) if record else None,
         dq=np.array(logs[2]) if record else None,
         tau=np.array(logs[3]) if record else None)
-
-
-def _level(goal, com, robot, r_straight, q, dq, winding) -> int:
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        return 0
-    theta, r = com.evaluate(robot, q, dq).y
-    return int(goal_levels(goal, np.array([theta]), np.array([r]),
-                           r_straight, q[None], dq[None], winding[None])[0])
 
 
 def com_angle_range(robot: Robot, q) -> float:

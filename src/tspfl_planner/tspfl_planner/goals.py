@@ -82,7 +82,11 @@ def goal_levels(goal: GoalSpec, theta_com, r_com, r_straight, q, dq, winding):
     return level1.astype(int) + level2 + level3 + level4
 
 
-def upright_deviation(q) -> float:
-    """Largest |theta_i - pi| (wrapped) over the absolute link angles of
-    one state (rad)."""
-    return float(np.max(np.abs(wrap(np.cumsum(q) - np.pi))))
+def upright_deviation(q):
+    """Largest |theta_i - pi| (wrapped) over the absolute link angles, rad:
+    a float for one state q (n,), an array (k,) for states q (k, n)."""
+    th = np.cumsum(np.asarray(q, dtype=float), axis=-1)
+    if th.shape[-1] == 0:
+        return np.zeros(th.shape[:-1]) if th.ndim > 1 else 0.0
+    d = np.max(np.abs(wrap(th - np.pi)), axis=-1)
+    return float(d) if d.ndim == 0 else d

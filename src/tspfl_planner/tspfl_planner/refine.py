@@ -25,8 +25,8 @@ from typing import Callable, List, Optional
 
 import numpy as np
 
-from tspfl_planner.goals import (GoalSpec, LEVEL_BALANCED, goal_levels,
-                                 whirl_bounds, wrap)
+from tspfl_planner.goals import (LEVEL_BALANCED, goal_levels, whirl_bounds,
+                                 wrap)
 from tspfl_planner.kernels import chain_params, point_polar_batch
 from tspfl_planner.search import SearchOptions, SearchResult, SearchStats
 from tspfl_planner.shooting import (IntervalFunctions, ShootingOptions,
@@ -199,24 +199,21 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
         if left() <= 0 or (should_stop and should_stop()):
             break
         if source == 'search':
-            gx, gu, N = guess_from_trajectory(robot, warm, so.interval)
+            gx, gu, _ = guess_from_trajectory(robot, warm, so.interval)
             q_end = upright_branch(gx[-1, :n], unwound=False)
         else:
-            q_end = upright_branch(np.array([math.pi] + [0.0] * (n - 1)),
-                                   unwound=False)
-            gx, gu, N = linear_guess(robot, x0, q_end, options.linear_duration,
+            q_end = robot.upright_state()[0]
+            gx, gu, _ = linear_guess(robot, x0, q_end, options.linear_duration,
                                      so.interval)
         # stage 1: unbounded, to the upright branch the guess arrives on
         x_end = np.concatenate([q_end, np.zeros(n)])
         lower, upper = free, -free
         sol = run(coarse, x_end, gx, gu, lower, upper)
         stage = 'the unbounded solve'
-        if sol.converged and options.unwound and not _is_unwound(
-                sol.x[:, :n], options.bound_margin):
+        lo_q, hi_q = unwound_bounds(n, options.bound_margin)
+        if sol.converged and options.unwound and not (
+                np.all(sol.x[:, :n] >= lo_q) and np.all(sol.x[:, :n] <= hi_q)):
             # stage 2: clipped into the unwound bounds, solved again
-            lo_q, hi_q = whirl_bounds(n)
-            lo_q, hi_q = lo_q + options.bound_margin, hi_q - \
-                options.bound_margin
             x_end = np.concatenate(
                 [upright_branch(sol.x[-1, :n], unwound=True), np.zeros(n)])
             gx = sol.x.copy()
@@ -256,9 +253,11 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
                         time=time.perf_counter() - t0)
 
 
-def _is_unwound(q, margin: float) -> bool:
-    lo, hi = whirl_bounds(q.shape[1])
-    return bool(np.all(q >= lo + margin) and np.all(q <= hi - margin))
+def unwound_bounds(n: int, margin: float):
+    """(lower, upper) joint bounds of the unwound solve: goal level 2's
+    (goals.whirl_bounds) narrowed by ``margin`` rad."""
+    lo, hi = whirl_bounds(n)
+    return lo + margin, hi - margin
 
 
 def as_search_result(robot: Robot, sol: ShootingResult,

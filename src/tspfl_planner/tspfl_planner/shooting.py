@@ -35,7 +35,7 @@ import os
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -209,10 +209,6 @@ class ShootingResult:
     x: np.ndarray                # (N+1, 2n) knot states
     u: np.ndarray                # (N, l) actuated torques per interval
     substeps: int                # RK4 steps per interval
-
-
-class _Stop(Exception):
-    pass
 
 
 def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,

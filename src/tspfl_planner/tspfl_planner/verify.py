@@ -80,6 +80,15 @@ def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
                          f'within {worst:.1e} (tolerance {tolerance:.0e})')
 
 
+def state_level(goal: GoalSpec, com_polar, robot: Robot, r_straight: float,
+                q, dq, winding) -> int:
+    """The goal level of one state (q, dq (n,)) whose path wound the joints
+    up to ``winding`` (n,); ``com_polar`` the (theta_com, r_com) task space."""
+    theta, r = com_polar.evaluate(robot, q, dq).y
+    return int(goal_levels(goal, np.array([theta]), np.array([r]),
+                           r_straight, q[None], dq[None], winding[None])[0])
+
+
 @dataclass
 class ClosedLoopReport:
     level: int               # best goal level reached by the tracked motion
@@ -131,10 +140,8 @@ def track_in_closed_loop(robot: Robot, plan, *, gains: TrackingGains =
             sat_count += bool(np.any(out.saturated))
             if t <= plan.duration:
                 errs.append(out.error)
-            theta, r = com_polar.evaluate(robot, q, dq).y
-            lvl = int(goal_levels(goal, np.array([theta]), np.array([r]),
-                                  r_straight, q[None], dq[None],
-                                  winding[None])[0])
+            lvl = state_level(goal, com_polar, robot, r_straight, q, dq,
+                              winding)
             if lvl > best_level:
                 best_level = lvl
                 if lvl >= goal.level and t_reached is None:
