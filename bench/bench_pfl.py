@@ -14,7 +14,7 @@ its own row). The robot is the paper's PAAAA (2 kg,
 
 Target: the law under 50 us per evaluation. Also timed, each
 beside its Pinocchio reference: the nodes' compiled RK4 step
-(tspfl_sim.chain) and tracking law (tracking.TrackingLaw).
+(tspfl_core.chain) and tracking law (tracking.TrackingLaw).
 
 ``--baseline DIR`` also times the law cases from another source tree (DIR
 holds src/tspfl_sim and src/tspfl_controller, e.g. made by
@@ -37,13 +37,13 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
-from tspfl_controller.pfl import pfl_map, task_space_pfl
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import (Reference, TrackingGains, TrackingLaw,
+from tspfl_core.pfl import pfl_map, task_space_pfl
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, TrackingGains, TrackingLaw,
                                        tracking_control)
-from tspfl_sim.chain import chain_params, rk4_steps
-from tspfl_sim.dynamics import rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core.chain import chain_params, rk4_steps
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
 
 TARGET_US = 50.0
 
@@ -89,9 +89,9 @@ def _load_baseline(root):
             raise SystemExit(f'--baseline: {d} is missing')
     sys.path[:0] = dirs
     try:
-        model = importlib.import_module('tspfl_sim.model')
-        space = importlib.import_module('tspfl_controller.task_space')
-        law = importlib.import_module('tspfl_controller.pfl')
+        model = importlib.import_module('tspfl_core.model')
+        space = importlib.import_module('tspfl_core.task_space')
+        law = importlib.import_module('tspfl_core.pfl')
     finally:
         del sys.path[:len(dirs)]
         for k in [k for k in sys.modules if ours(k)]:

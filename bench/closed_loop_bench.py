@@ -59,7 +59,7 @@ def role_pong(args):
     import rclpy
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from tspfl_sim.spinning import run_node
+    from tspfl_ros.spinning import run_node
 
     def pong():
         node = Node('bench_pong')
@@ -124,7 +124,7 @@ def role_replay(args):
     sys.path.insert(0, str(REPO / 'test' / 'helpers'))
     from publish_plan import make_plan_msg
     from tspfl_controller import controller_node
-    from tspfl_controller.plan_msgs import seconds
+    from tspfl_ros.messages import seconds
     from tspfl_sim import sim_node
     rclpy.init(args=['--ros-args', '--params-file', args.config,
                      '-p', 'controller:replan.enabled:=false',

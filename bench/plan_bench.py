@@ -30,7 +30,7 @@ import numpy as np
 
 from tspfl_planner.planning import plan_swing_up
 from tspfl_planner.search import SearchOptions
-from tspfl_sim.model import Robot
+from tspfl_core.model import Robot
 
 PAPER_SIMULATIONS = 1.9e6
 

@@ -1,7 +1,7 @@
 """Hand-built plans that end at the upright, as SwingUpPlan messages: the
 chain resting at the upright equilibrium for ``duration`` s, with the
 joint-torque time-varying LQR along it and the upright's hold gain
-(tspfl_controller.balance), written with plan_msgs.fill_feedback and
+(tspfl_core.balance), written with plan_msgs.fill_feedback and
 fill_hold. Shared by the plain tests and the DDS tests."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from builtin_interfaces.msg import Duration, Time
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tspfl_controller import balance
-from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE, fill_feedback,
+from tspfl_core import balance
+from tspfl_ros.messages import (FEEDBACK_JOINT_TORQUE, fill_feedback,
                                         fill_hold)
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import ReferenceTrajectory
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import ReferenceTrajectory
 from tspfl_msgs.msg import SwingUpPlan, TaskSpacePoint, TaskSpaceTrajectory
 
 

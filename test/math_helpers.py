@@ -24,7 +24,7 @@ PATTERNS = ('PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA')
 def random_robot(pattern, rng):
     """A chain of the pattern with links of unequal mass, length, inertia
     and COM position."""
-    from tspfl_sim.model import Robot
+    from tspfl_core.model import Robot
     n = len(pattern)
     lengths = rng.uniform(0.1, 0.5, n)
     return Robot.from_pattern(pattern, mass=rng.uniform(0.5, 3, n),
@@ -83,7 +83,7 @@ def reference_law(robot, q, dq, task, v, *, null_space='none', ddq2_ref=None,
     least squares on an explicit SVD basis Z of null(Jbar):
     z = argmin |tau0 + Mbar Z z|.
     """
-    from tspfl_sim.dynamics import split_dynamics
+    from tspfl_core.dynamics import split_dynamics
     d = split_dynamics(robot, q, dq)
     ts = task.evaluate(robot, q, dq)
     P, A = robot.passive, robot.actuated

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tspfl_controller.experiments.acrobot_fig2 import (REFERENCES, acrobot,
+from tspfl_core.experiments.acrobot_fig2 import (REFERENCES, acrobot,
                                                        run)
 
 

@@ -1,4 +1,4 @@
-"""Joint-torque feedback and balancing at the upright (tspfl_controller.balance).
+"""Joint-torque feedback and balancing at the upright (tspfl_core.balance).
 
 The period map's linearization agrees with Pinocchio's RK4; the hold gain
 balances the Acrobot and PAAAA at the upright on the simulator's physics
@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_controller import balance
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import Reference, ReferenceTrajectory
-from tspfl_sim.chain import chain_params, rk4_steps
-from tspfl_sim.dynamics import rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core import balance
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import Reference, ReferenceTrajectory
+from tspfl_core.chain import chain_params, rk4_steps
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
 
 PERIOD, STEP = 0.002, 0.001
 

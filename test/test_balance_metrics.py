@@ -6,16 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_bringup.balance_metrics import (BalanceMetrics, arrival_index,
+from tspfl_recording.balance_metrics import (BalanceMetrics, arrival_index,
                                            balance_metrics, com_unwound,
                                            dynamics_consistency,
                                            effort_checks, format_balance,
                                            upright_deviation)
 from tspfl_bringup.summary import (RunSummary, com_polar, format_summary,
                                    summarize_motion)
-from tspfl_planner.goals import GoalSpec
-from tspfl_sim.model import Robot
-from tspfl_sim.simulator import Simulator
+from tspfl_core.goals import GoalSpec
+from tspfl_core.model import Robot
+from tspfl_core.simulator import Simulator
 
 PI = math.pi
 
@@ -223,7 +223,7 @@ def test_the_run_summary_carries_the_balance():
 
 
 def test_the_reviews_check_lines_say_pass_and_fail():
-    from tspfl_bringup.review import format_checks
+    from tspfl_recording.review import format_checks
     robot, t, q, dq, e = simulator_tape('PA', periods=50)
     good = {'effort': effort_checks(e, robot.passive, robot.torque_limits).to_dict(),
             'dynamics': dynamics_consistency(robot, t, q, dq, e).to_dict()}

@@ -49,7 +49,7 @@ def test_balancing_after_a_plan_that_ends_upright(launch, probe):
     from balance_plans import upright_plan_msg
     from sensor_msgs.msg import JointState
     from tspfl_msgs.msg import ControllerState, SwingUpPlan
-    from tspfl_sim.model import Robot
+    from tspfl_core.model import Robot
     robot = Robot.from_pattern('PA')
     states = probe.record('/joint_states', JointState, depth=20000)
     modes = probe.record('/controller_state', ControllerState, depth=5000)
@@ -106,7 +106,7 @@ def test_a_plan_with_a_malformed_hold_gain_is_refused(launch, probe):
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
     from tspfl_msgs.msg import ControllerState, SwingUpPlan
-    from tspfl_sim.model import Robot
+    from tspfl_core.model import Robot
     robot = Robot.from_pattern('PA')
     states = probe.record('/joint_states', JointState, keep=100)
     modes = probe.record('/controller_state', ControllerState, keep=100)
@@ -141,7 +141,7 @@ def test_leaving_the_hold_region_goes_to_zero_torque(launch, probe, replan):
     from balance_plans import upright_plan_msg
     from sensor_msgs.msg import JointState
     from tspfl_msgs.msg import ControllerState, SwingUpPlan
-    from tspfl_sim.model import Robot
+    from tspfl_core.model import Robot
     robot = Robot.from_pattern('PA')
     states = probe.record('/joint_states', JointState, keep=200)
     modes = probe.record('/controller_state', ControllerState, depth=5000)

@@ -6,9 +6,9 @@ import pytest
 
 from math_helpers import random_robot
 
-from tspfl_sim.chain import chain_params, dynamics, rk4_steps
-from tspfl_sim.dynamics import rk4_step, split_dynamics
-from tspfl_sim.model import Robot
+from tspfl_core.chain import chain_params, dynamics, rk4_steps
+from tspfl_core.dynamics import rk4_step, split_dynamics
+from tspfl_core.model import Robot
 
 PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
 

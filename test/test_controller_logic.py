@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_controller.pfl import pfl_map
+from tspfl_core.pfl import pfl_map
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import (Reference, ReferenceTrajectory,
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, ReferenceTrajectory,
                                        TrackingGains, tracking_control)
-from tspfl_sim.model import Robot
+from tspfl_core.model import Robot
 
 
 # -- the tracking law --------------------------------------------------------
@@ -88,7 +88,7 @@ def test_reference_sampling_is_the_linear_interpolation():
 def short_plan():
     """A real plan (the planner's search cut at 4 steps) and its message."""
     from std_msgs.msg import Header
-    from tspfl_planner.conversions import plan_to_msg
+    from tspfl_ros.messages import plan_to_msg
     from tspfl_planner.planner_node import NODE_DEFAULTS
     from tspfl_planner.planning import VerifyOptions, plan_swing_up
     robot = Robot.from_pattern('PAAAA')
@@ -101,7 +101,7 @@ def short_plan():
 
 
 def test_plan_message_round_trip(short_plan):
-    from tspfl_controller.plan_msgs import plan_key, reference_from_msg
+    from tspfl_ros.messages import plan_key, reference_from_msg
     robot, plan, msg = short_plan
     tracked = reference_from_msg(robot, msg)
     want, got = plan.trajectory, tracked.trajectory
@@ -115,7 +115,7 @@ def test_plan_message_round_trip(short_plan):
 
 
 def test_plan_message_in_another_joint_order(short_plan):
-    from tspfl_controller.plan_msgs import reference_from_msg
+    from tspfl_ros.messages import reference_from_msg
     robot, plan, msg = short_plan
     import copy
     m = copy.deepcopy(msg)
@@ -131,7 +131,7 @@ def test_plan_message_in_another_joint_order(short_plan):
 
 def test_plans_that_cannot_be_tracked_are_refused(short_plan):
     import copy
-    from tspfl_controller.plan_msgs import PlanError, reference_from_msg
+    from tspfl_ros.messages import PlanError, reference_from_msg
     robot, plan, msg = short_plan
 
     def refused(edit, match):
@@ -279,8 +279,8 @@ def _reverse_joints(msg, n):
 @pytest.mark.parametrize('reverse', [False, True])
 def test_joint_torque_gains_and_hold_survive_the_message(pattern, reverse):
     from balance_plans import upright_plan_msg, upright_trajectory
-    from tspfl_controller import balance
-    from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE,
+    from tspfl_core import balance
+    from tspfl_ros.messages import (FEEDBACK_JOINT_TORQUE,
                                             reference_from_msg)
     robot = Robot.from_pattern(pattern)
     n, l = robot.n, robot.actuated.size
@@ -305,7 +305,7 @@ def test_joint_torque_gains_and_hold_survive_the_message(pattern, reverse):
 
 def test_task_acceleration_plans_read_as_before():
     from msg_samples import make_plan
-    from tspfl_controller.plan_msgs import (FEEDBACK_TASK_ACCELERATION,
+    from tspfl_ros.messages import (FEEDBACK_TASK_ACCELERATION,
                                             reference_from_msg)
     msg = make_plan(seed=3)
     tracked = reference_from_msg(Robot.from_pattern(msg.joint_pattern), msg)
@@ -341,7 +341,7 @@ def _set(field, value):
 ])
 def test_malformed_balanced_plans_are_refused_by_name(change, field):
     from balance_plans import upright_plan_msg
-    from tspfl_controller.plan_msgs import PlanError, reference_from_msg
+    from tspfl_ros.messages import PlanError, reference_from_msg
     robot = Robot.from_pattern('PA')
     msg = upright_plan_msg(robot, 0.2)
     change(msg)
@@ -351,7 +351,7 @@ def test_malformed_balanced_plans_are_refused_by_name(change, field):
 
 def test_a_hold_without_gain_or_period_is_refused_by_name():
     from balance_plans import upright_plan_msg
-    from tspfl_controller.plan_msgs import PlanError, reference_from_msg
+    from tspfl_ros.messages import PlanError, reference_from_msg
     robot = Robot.from_pattern('PA')
     for keep in ('hold_period', 'hold_region'):
         msg = upright_plan_msg(robot, 0.2)
@@ -365,7 +365,7 @@ def test_a_hold_without_gain_or_period_is_refused_by_name():
 
 def test_fill_refuses_malformed_arguments_by_name():
     from tspfl_msgs.msg import SwingUpPlan
-    from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE,
+    from tspfl_ros.messages import (FEEDBACK_JOINT_TORQUE,
                                             FEEDBACK_TASK_ACCELERATION,
                                             fill_feedback, fill_hold)
     msg = SwingUpPlan(joint_pattern='PA')
@@ -403,8 +403,8 @@ def test_fill_refuses_malformed_arguments_by_name():
 
 def test_plan_laws_track_balance_and_latch_leaving_the_region():
     from balance_plans import upright_plan_msg
-    from tspfl_controller import balance
-    from tspfl_controller.plan_msgs import reference_from_msg
+    from tspfl_core import balance
+    from tspfl_ros.messages import reference_from_msg
     robot = Robot.from_pattern('PA')
     tracked = reference_from_msg(robot, upright_plan_msg(robot, 0.5,
                                                          region=0.2))
@@ -440,9 +440,9 @@ def test_plan_laws_for_task_acceleration_plans_are_the_tracking_law():
     """Unchanged: TrackingLaw along the plan and after it (HOLDING), the
     same outputs as calling it directly."""
     from msg_samples import make_plan
-    from tspfl_controller import balance
-    from tspfl_controller.plan_msgs import reference_from_msg
-    from tspfl_controller.tracking import TrackingLaw
+    from tspfl_core import balance
+    from tspfl_ros.messages import reference_from_msg
+    from tspfl_core.tracking import TrackingLaw
     msg = make_plan(seed=3)
     robot = Robot.from_pattern(msg.joint_pattern)
     tracked = reference_from_msg(robot, msg)
@@ -462,8 +462,8 @@ def test_plan_laws_for_task_acceleration_plans_are_the_tracking_law():
 
 def test_plan_laws_without_a_hold_keep_the_last_gain():
     from balance_plans import upright_plan_msg
-    from tspfl_controller import balance
-    from tspfl_controller.plan_msgs import reference_from_msg
+    from tspfl_core import balance
+    from tspfl_ros.messages import reference_from_msg
     robot = Robot.from_pattern('PA')
     msg = upright_plan_msg(robot, 0.2)
     msg.hold_gain, msg.hold_position = [], []

@@ -232,10 +232,11 @@ def declared():
 
 def test_the_repository_declares_what_the_checks_use(declared):
     scripts, modules, targets = declared
-    assert {'tspfl_sim', 'tspfl_planner', 'tspfl_controller', 'tspfl_bringup'} <= set(scripts)
-    assert 'sim_node' in scripts['tspfl_sim'] and 'tspfl_review' in scripts['tspfl_bringup']
+    assert {'tspfl_sim', 'tspfl_planner', 'tspfl_controller', 'tspfl_bringup',
+            'tspfl_recording'} <= set(scripts)
+    assert 'sim_node' in scripts['tspfl_sim'] and 'tspfl_review' in scripts['tspfl_recording']
     assert {'setup', 'test', 'demo'} <= targets
-    assert 'tspfl_bringup.review' in modules
+    assert 'tspfl_recording.review' in modules
 
 
 @pytest.mark.parametrize('page', PAGES, ids=[p.name for p in PAGES])

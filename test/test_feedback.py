@@ -11,16 +11,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tspfl_controller.plan_msgs import PlanError, reference_from_msg
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import (Reference, ReferenceTrajectory,
+from tspfl_ros.messages import PlanError, reference_from_msg
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, ReferenceTrajectory,
                                        TrackingGains, tracking_control)
-from tspfl_planner import feedback, kernels
+from tspfl_planner import feedback
+from tspfl_core import kernels
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
 from tspfl_planner.search import SearchOptions
 from tspfl_planner.verify import track_in_closed_loop
-from tspfl_sim.dynamics import rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
+from tspfl_core.balance import lqr_gains
 
 
 def random_reference(robot, rng, p=2):
@@ -105,7 +107,7 @@ def test_lqr_gains_solve_the_riccati_equation():
     a random unstable 4-state, 2-input system is stabilized."""
     a, b, q, r = 1.3, 0.7, 2.0, 0.5
     k = 400
-    K = feedback.lqr_gains(np.full((k, 1, 1), a), np.full((k, 1, 1), b),
+    K = lqr_gains(np.full((k, 1, 1), a), np.full((k, 1, 1), b),
                            np.array([[q]]), np.full((k, 1, 1), r))
     # s = q + a^2 s - (a b s)^2 / (r + b^2 s), solved for s > 0
     c2, c1, c0 = b * b, r - a * a * r - q * b * b, -q * r
@@ -116,7 +118,7 @@ def test_lqr_gains_solve_the_riccati_equation():
     A = np.eye(4) + 0.3 * rng.normal(size=(4, 4))
     B = rng.normal(size=(4, 2))
     assert max(abs(np.linalg.eigvals(A))) > 1.0
-    K = feedback.lqr_gains(np.repeat(A[None], k, 0), np.repeat(B[None], k, 0),
+    K = lqr_gains(np.repeat(A[None], k, 0), np.repeat(B[None], k, 0),
                            np.eye(4), np.repeat(np.eye(2)[None], k, 0))
     assert max(abs(np.linalg.eigvals(A - B @ K[0]))) < 1.0
 

@@ -4,11 +4,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tspfl_controller.pfl import pfl_map
-from tspfl_controller.task_space import make_task_space
-from tspfl_planner import kernels
-from tspfl_sim.dynamics import rk4_step, split_dynamics, total_energy
-from tspfl_sim.model import Robot
+from tspfl_core.pfl import pfl_map
+from tspfl_core.task_space import make_task_space
+from tspfl_core import kernels
+from tspfl_core.dynamics import rk4_step, split_dynamics, total_energy
+from tspfl_core.model import Robot
 
 PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
 
@@ -47,7 +47,7 @@ def test_dynamics_match_pinocchio(pattern):
 @pytest.mark.parametrize('law,null_space', [('min_norm', 'none'),
                                             ('min_torque', 'min_torque')])
 def test_node_maps_match_reference_law(pattern, law, null_space):
-    """The batched law equals tspfl_controller.pfl at random states (the
+    """The batched law equals tspfl_core.pfl at random states (the
     closed-form least-torque law equals Theorem 2 with the least-torque
     null-space term)."""
     rng = np.random.default_rng(2)

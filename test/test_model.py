@@ -12,8 +12,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from math_helpers import PATTERNS, random_state
-from tspfl_sim.dynamics import split_dynamics
-from tspfl_sim.model import (ModelSpecError, Robot, from_urdf, make_spec,
+from tspfl_core.dynamics import split_dynamics
+from tspfl_core.model import (ModelSpecError, Robot, from_urdf, make_spec,
                              to_urdf)
 
 

@@ -16,12 +16,12 @@ import pytest
 
 from math_helpers import (PATTERNS, random_state, random_v, reference_law,
                           true_task_acceleration)
-from tspfl_controller.pfl import (NULL_SPACE_MODES, apply_torque_limits,
+from tspfl_core.pfl import (NULL_SPACE_MODES, apply_torque_limits,
                                   pd_task_acceleration, pfl_map,
                                   task_space_pfl)
-from tspfl_controller.task_space import TASK_SPACES, make_task_space
-from tspfl_sim.dynamics import NonFiniteStateError, split_dynamics
-from tspfl_sim.model import Robot
+from tspfl_core.task_space import TASK_SPACES, make_task_space
+from tspfl_core.dynamics import NonFiniteStateError, split_dynamics
+from tspfl_core.model import Robot
 
 #: |y'' - v| <= REL * max(1, |v|) (inf-norms): 1e-8 relative.
 REL = 1e-8
@@ -119,7 +119,7 @@ def test_min_torque_fallback_when_closed_form_declines(pattern, monkeypatch):
     """When the closed-form least-torque step declines (H ill-conditioned),
     the law falls back to the least-squares one (the minimum-norm map first,
     whose Jbar^+ the undamped min-torque path had skipped): same result."""
-    import tspfl_controller.pfl as pfl_module
+    import tspfl_core.pfl as pfl_module
     monkeypatch.setattr(pfl_module, '_least_torque_closed_form',
                         lambda *args: None)
     robot = Robot.from_pattern(pattern)

@@ -85,14 +85,14 @@ def test_relay_pump_thread_sends_and_stops():
 
 @pytest.fixture(scope='module')
 def acrobot():
-    from tspfl_sim.model import Robot, make_spec
+    from tspfl_core.model import Robot, make_spec
     # config/pa.yaml's Acrobot
     return Robot(make_spec('PA', mass=2.0, length=0.2, inertia=0.05,
                            torque_limit=2.0))
 
 
 def _opts(**kw):
-    from tspfl_planner.goals import GoalSpec
+    from tspfl_core.goals import GoalSpec
     from tspfl_planner.search import SearchOptions
     base = dict(task='theta_com', action_half_width=(1.5,), depth_limit=200,
                 max_time=120.0, goal=GoalSpec(level=1))
@@ -306,7 +306,7 @@ def test_balanced_request_reports_its_refinement(acrobot):
     iterations (phase 'refinement': iteration, violation, cost), then the
     checks."""
     from tspfl_planner.balanced import BalanceOptions
-    from tspfl_planner.goals import LEVEL_BALANCED
+    from tspfl_core.goals import LEVEL_BALANCED
     from tspfl_planner.planning import plan_swing_up
     from tspfl_planner.refine import RefineOptions
     reports = []

@@ -84,7 +84,7 @@ def qos_reliable(durability='volatile'):
 # -- format ----------------------------------------------------------------------
 
 def test_schema_text_has_every_nested_definition():
-    from tspfl_bringup import bag_format as bf
+    from tspfl_recording import bag_format as bf
     share = VENV / 'share'
     text = bf.message_definition(JS)
     sep = '\n' + '=' * 80 + '\n'
@@ -112,7 +112,7 @@ def test_schema_text_has_every_nested_definition():
 
 
 def test_type_hashes_and_stamps():
-    from tspfl_bringup import bag_format as bf
+    from tspfl_recording import bag_format as bf
     assert bf.type_hash(JS) == ('RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc'
                                 '9179260e')
     assert bf.type_hash('std_msgs/msg/Float64MultiArray').startswith('RIHS01_1025ddc6')
@@ -135,7 +135,7 @@ def test_type_hashes_and_stamps():
 def test_qos_yaml_round_trip():
     import yaml
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from tspfl_bringup import bag_format as bf
+    from tspfl_recording import bag_format as bf
     q = bf.qos_dict(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
     assert list(q) == ['history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
@@ -163,7 +163,7 @@ def _js(k):
 def test_writer_bag_reads_with_own_schemas_and_counts_agree(tmp_path):
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
-    from tspfl_bringup.bag_writer import BagWriter
+    from tspfl_recording.bag_writer import BagWriter
     bag = tmp_path / 'offline'
     w = BagWriter(bag, flush_period=1e-6, chunk_size=4096)
     js = w.add_topic('/joint_states', JS, qos_reliable())
@@ -218,7 +218,7 @@ def test_write_error_before_a_new_topic_was_saved_leaves_a_readable_bag(tmp_path
     import errno
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
-    from tspfl_bringup.bag_writer import BagWriteError, BagWriter
+    from tspfl_recording.bag_writer import BagWriteError, BagWriter
     bag = tmp_path / 'cut'
     w = BagWriter(bag, flush_period=1e-6)
     desc = w.add_topic('/robot_description', 'std_msgs/msg/String',
@@ -243,8 +243,8 @@ def test_write_error_before_a_new_topic_was_saved_leaves_a_readable_bag(tmp_path
 
 def test_reader_reads_a_cut_off_file_up_to_the_cut(tmp_path):
     from rclpy.serialization import serialize_message
-    from tspfl_bringup.bag_reader import read_bag
-    from tspfl_bringup.bag_writer import BagWriter
+    from tspfl_recording.bag_reader import read_bag
+    from tspfl_recording.bag_writer import BagWriter
     bag = tmp_path / 'cut'
     w = BagWriter(bag, chunk_size=2048, compression='none')
     js = w.add_topic('/joint_states', JS, qos_reliable())
@@ -276,7 +276,7 @@ def _recorder(launch, bag, *params, cwd_env=None):
 
 
 def _urdf(tmp_path):
-    from tspfl_sim.model import make_spec, to_urdf
+    from tspfl_core.model import make_spec, to_urdf
     path = tmp_path / 'paaaa.urdf'
     path.write_text(to_urdf(make_spec('PAAAA')))
     return path
@@ -354,7 +354,7 @@ def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
     assert info['custom_data'] == {'tspfl.recorder': 'recording'}
     assert on_disk <= counts['/joint_states'] <= n
     out = tmp_path / 'review'
-    review = subprocess.run([sys.executable, '-m', 'tspfl_bringup.review', bag, '-o', out],
+    review = subprocess.run([sys.executable, '-m', 'tspfl_recording.review', bag, '-o', out],
                             capture_output=True, text=True, timeout=300, cwd=REPO)
     assert review.returncode == 0, review.stdout + review.stderr
     assert 'Traceback' not in review.stderr
@@ -416,7 +416,7 @@ def test_write_error_stops_recording_and_nothing_else_breaks(launch, tmp_path):
 
 def test_recording_options_and_default_bag_names(tmp_path, monkeypatch):
     import argparse
-    from tspfl_bringup import recording
+    from tspfl_recording import recorder_process as recording
     monkeypatch.chdir(tmp_path)
     ap = argparse.ArgumentParser()
     recording.add_recording_arguments(ap)

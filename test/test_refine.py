@@ -12,10 +12,10 @@ from math_helpers import random_robot
 from tspfl_planner import shooting
 from tspfl_planner.refine import (RefineOptions, linear_guess, refine,
                                   upright_branch)
-from tspfl_planner.goals import LEVEL_BALANCED, upright_deviation
-from tspfl_sim import chain, chain_symbolic
-from tspfl_sim.dynamics import forward_dynamics, rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core.goals import LEVEL_BALANCED, upright_deviation
+from tspfl_core import chain, chain_symbolic
+from tspfl_core.dynamics import forward_dynamics, rk4_step
+from tspfl_core.model import Robot
 
 
 @pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP', 'AAAAA'])
@@ -135,7 +135,7 @@ def test_linear_guess_runs_from_start_to_end():
 
 def _acrobot_balanced(**kw):
     from tspfl_planner.balanced import BalanceOptions
-    from tspfl_planner.goals import GoalSpec
+    from tspfl_core.goals import GoalSpec
     from tspfl_planner.planning import plan_swing_up
     from tspfl_planner.search import SearchOptions
     robot = Robot.from_pattern('PA')

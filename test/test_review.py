@@ -120,8 +120,8 @@ def _figure_ok(path):
 
 
 def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
-    from tspfl_controller.task_space import make_task_space
-    from tspfl_sim.model import Robot, from_urdf
+    from tspfl_core.task_space import make_task_space
+    from tspfl_core.model import Robot, from_urdf
     bag, out = real_run['bag'], tmp_path / 'review'
     proc = subprocess.run([VENV / 'bin' / 'tspfl_review', bag, '-o', out],
                           capture_output=True, text=True, timeout=600, cwd=REPO)
@@ -189,7 +189,7 @@ def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
 def test_review_overlays_bags_and_refuses_bad_input(real_run, tmp_path):
     bag = real_run['bag']
     out = tmp_path / 'two'
-    proc = subprocess.run([sys.executable, '-m', 'tspfl_bringup.review', bag,
+    proc = subprocess.run([sys.executable, '-m', 'tspfl_recording.review', bag,
                            bag / f'{bag.name}_0.mcap', '-o', out, '--no-gif'],
                           capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -198,7 +198,7 @@ def test_review_overlays_bags_and_refuses_bad_input(real_run, tmp_path):
     assert len(json.loads((out / 'summary.json').read_text())) == 2
     for bad, why in ((tmp_path / 'nothing', 'no such file'),
                      (REPO / 'README.md', 'not an MCAP file')):
-        proc = subprocess.run([sys.executable, '-m', 'tspfl_bringup.review', bad],
+        proc = subprocess.run([sys.executable, '-m', 'tspfl_recording.review', bad],
                               capture_output=True, text=True, timeout=120, cwd=REPO)
         assert proc.returncode == 2 and why in proc.stderr, proc.stderr
         assert 'Traceback' not in proc.stderr

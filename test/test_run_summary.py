@@ -6,8 +6,8 @@ import numpy as np
 
 from tspfl_bringup.summary import (RunSummary, format_summary,
                                    rms_tracking_error, summarize_motion)
-from tspfl_planner.goals import GoalSpec
-from tspfl_sim.model import Robot
+from tspfl_core.goals import GoalSpec
+from tspfl_core.model import Robot
 
 
 def tape(robot, k=101):
@@ -72,7 +72,7 @@ def test_never_upright():
 def test_rms_error_uses_the_simulators_states():
     robot = Robot.from_pattern('PAAAA')
     t, q, dq, eff = tape(robot, k=11)
-    from tspfl_controller.task_space import make_task_space
+    from tspfl_core.task_space import make_task_space
     task = make_task_space('com_polar')
     y = np.array([task.evaluate(robot, q[i], dq[i]).y for i in range(11)])
     ref = y + np.array([0.1, -0.02])

@@ -5,16 +5,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tspfl_controller.task_space import make_task_space
-from tspfl_planner.goals import GoalSpec, goal_levels
-from tspfl_planner.plan import densify
+from tspfl_core.task_space import make_task_space
+from tspfl_core.goals import GoalSpec, goal_levels
+from tspfl_planner.densify import densify
 from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_NONE, ERROR_TIMEOUT,
                                     plan_swing_up)
 from tspfl_planner import search as search_module
 from tspfl_planner.search import SearchOptions, prune, search
 from tspfl_planner.verify import verify_segments
-from tspfl_sim.dynamics import rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
 
 SMALL = SearchOptions(actions_per_dim=5, depth_limit=6, nodes_per_depth=40)
 
@@ -294,9 +294,9 @@ def test_com_energy_is_the_energy_of_the_com_motion():
     M (|v_com|^2 / 2 + g z_com) from Pinocchio's COM, never exceeds the total
     energy (Koenig: the rest is the links' motion about the COM), and equals
     the goal energy for the straight chain at rest upright."""
-    from tspfl_planner import kernels
+    from tspfl_core import kernels
     from tspfl_planner.search import com_energy
-    from tspfl_sim.dynamics import center_of_mass, total_energy
+    from tspfl_core.dynamics import center_of_mass, total_energy
     robot = Robot.from_pattern('PAPAA')
     p = kernels.chain_params(robot)
     rng = np.random.default_rng(8)

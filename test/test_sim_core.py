@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_sim.chain import chain_params, rk4_steps
-from tspfl_sim.dynamics import NonFiniteStateError, simulate
-from tspfl_sim.model import Robot
-from tspfl_sim.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
+from tspfl_core.chain import chain_params, rk4_steps
+from tspfl_core.dynamics import NonFiniteStateError, simulate
+from tspfl_core.model import Robot
+from tspfl_core.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
                                  Simulator, check_command, period_steps)
 
 

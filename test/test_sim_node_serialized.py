@@ -1,4 +1,4 @@
-"""The serialized JointState of the closed loop (tspfl_sim.joint_state_cdr):
+"""The serialized JointState of the closed loop (tspfl_ros.joint_state_cdr):
 what the simulator and the controller write, rclpy reads as the message it
 should be; what rclpy writes, they read to the same bits; and everything
 else (other names, order or sizes, another encoding, truncated bytes) is
@@ -49,7 +49,7 @@ def tricky_values(rng, n):
 def test_writer_output_is_the_message_rclpy_reads(names, sizes):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
-    from tspfl_sim.joint_state_cdr import JointStateWriter
+    from tspfl_ros.joint_state_cdr import JointStateWriter
     w = JointStateWriter(names, *sizes)
     assert w.check()
     rng = np.random.default_rng(5)
@@ -71,7 +71,7 @@ def test_writer_output_is_the_message_rclpy_reads(names, sizes):
     (NAMES, (5, 5, 5), ''), (NAMES, (5, 5, 5), 'base_link'),
     (ACT, (0, 0, 4), ''), (ACT, (0, 0, 4), 'x'), (['a'], (1, 0, 0), 'ab')])
 def test_reader_reads_what_rclpy_writes_bit_for_bit(names, sizes, frame_id):
-    from tspfl_sim.joint_state_cdr import JointStateReader
+    from tspfl_ros.joint_state_cdr import JointStateReader
     r = JointStateReader(names, *sizes)
     assert r.check()
     rng = np.random.default_rng(6)
@@ -86,7 +86,7 @@ def test_reader_reads_what_rclpy_writes_bit_for_bit(names, sizes, frame_id):
 
 
 def test_reader_leaves_every_other_message_to_rclpy():
-    from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
+    from tspfl_ros.joint_state_cdr import JointStateReader, JointStateWriter
     r = JointStateReader(ACT, effort=4)
     good = serialize(msg(ACT, effort=[0.1, 0.2, 0.3, 0.4], stamp_ns=4_000_000))
     assert r.read(good) is not None
@@ -121,7 +121,7 @@ def test_reader_leaves_every_other_message_to_rclpy():
 def test_padding_and_trailing_bytes_do_not_matter():
     """rclpy leaves its padding bytes as they were in memory and may append
     slack: the reader reads the fields, wherever the padding holds what."""
-    from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
+    from tspfl_ros.joint_state_cdr import JointStateReader, JointStateWriter
     w = JointStateWriter(ACT, effort=4)
     w.effort[:] = [0.5, -1.0, 1.5, -2.0]
     clean = w.pack(6_000_000)

@@ -38,8 +38,8 @@ NODES = [
      'tspfl_planner.planner_node:PlannerNode', {}),
     ('controller', 'tspfl_controller', 'controller_node',
      'tspfl_controller.controller_node:ControllerNode', {}),
-    ('recorder', 'tspfl_bringup', 'tspfl_record',
-     'tspfl_bringup.recorder:RecorderNode', {'cli_output': '{tmp}/bag'}),
+    ('recorder', 'tspfl_recording', 'tspfl_record',
+     'tspfl_recording.recorder:RecorderNode', {'cli_output': '{tmp}/bag'}),
 ]
 #: declared by every node (rclpy's own, or shared by all tspfl nodes)
 COMMON_PREFIX = 'robot.'
@@ -71,8 +71,11 @@ the wrong type or out of range stops the node at start-up with a message
 naming the parameter (exit code 2). Every node also has `use_sim_time`
 (the config files set it true for all nodes but `sim`, which is the clock).
 
-"Unit" and "Range" are taken from the description when it states them; a
-blank cell means the description says nothing more.
+"Range" is the descriptor's own (rclpy refuses a value outside it, at
+start-up and in a `param set`), or what the node checks itself. "At run
+time": `read-only` parameters are fixed at start-up, and rclpy refuses a
+`param set` of them; `applied` ones take effect when set. "Unit" is taken
+from the description.
 """
 
 
@@ -106,11 +109,20 @@ def unit_of(description: str) -> str:
     return m.group(1) if m else ''
 
 
+def _end(x) -> str:
+    """A range end; the largest double or int64 (an open end) as inf."""
+    if abs(x) >= sys.float_info.max or abs(x) >= 2 ** 63 - 1:
+        return '-inf' if x < 0 else 'inf'
+    return f'{x:g}'
+
+
 def range_of(descriptor, description: str) -> str:
     for r in descriptor.floating_point_range:
-        return f'[{r.from_value!r}, {r.to_value!r}]' + (f' step {r.step!r}' if r.step else '')
+        return f'[{_end(r.from_value)}, {_end(r.to_value)}]' + (f' step {r.step!r}' if r.step else '')
     for r in descriptor.integer_range:
-        return f'{r.from_value}..{r.to_value}' + (f' step {r.step}' if r.step > 1 else '')
+        return f'[{_end(r.from_value)}, {_end(r.to_value)}]' + (f' step {r.step}' if r.step > 1 else '')
+    if descriptor.additional_constraints:
+        return descriptor.additional_constraints
     m = re.search(r'\bin ([\[(][^\])]*[\])])', description)
     if m:
         return m.group(1)
@@ -138,8 +150,10 @@ def _set_parameters(node) -> set:
     return names
 
 
-def describe(node) -> list[tuple[str, str, str, str, str, str]]:
-    """(name, type, default, unit, range, description) of every parameter."""
+def describe(node) -> list[tuple[str, str, str, str, str, str, str]]:
+    """(name, type, default, unit, range, run time, description) of every
+    parameter; run time says whether a ``param set`` after start-up is
+    applied (read-only ones are refused by rclpy)."""
     names = sorted(n for n in node.list_parameters([], 0).names if n not in SKIPPED)
     rows = []
     for name in names:
@@ -147,16 +161,17 @@ def describe(node) -> list[tuple[str, str, str, str, str, str]]:
         value = (node.get_parameter(name).value if node.has_parameter(name)
                  and name in _set_parameters(node) else None)
         rows.append((name, TYPE_NAMES.get(d.type, str(d.type)), _fmt_value(value),
-                     unit_of(d.description), range_of(d, d.description), d.description))
+                     unit_of(d.description), range_of(d, d.description),
+                     'read-only' if d.read_only else 'applied', d.description))
     return rows
 
 
 def _table(rows) -> str:
-    out = ['| Parameter | Type | Default | Unit | Range | Description |',
-           '|---|---|---|---|---|---|']
-    for name, typ, default, unit, rng, desc in rows:
+    out = ['| Parameter | Type | Default | Unit | Range | At run time | Description |',
+           '|---|---|---|---|---|---|---|']
+    for name, typ, default, unit, rng, run, desc in rows:
         out.append(f'| `{name}` | {typ} | `{_cell(default)}` | {_cell(unit)} | '
-                   f'{_cell(rng)} | {_cell(desc)} |')
+                   f'{_cell(rng)} | {run} | {_cell(desc)} |')
     return '\n'.join(out) + '\n'
 
 

@@ -283,7 +283,7 @@ _tspfl_prepend AMENT_PREFIX_PATH "{venv}"
 _tspfl_prepend CMAKE_PREFIX_PATH "{venv}"
 unset -f _tspfl_prepend
 # numba checks a cached compiled function against its own file only, not
-# against the files it calls into (tspfl_sim/chain.py is called by the
+# against the files it calls into (tspfl_core/chain.py is called by the
 # planner's kernels and the compiled tracking law): a change there would
 # leave stale machine code in the cache. So the cache lives in a directory
 # named by a hash of every source file that uses numba; older ones are

@@ -22,12 +22,12 @@ def main() -> int:
               file=sys.stderr)
         return 2
     t0 = time.monotonic()
-    from tspfl_planner import kernels
-    from tspfl_planner.goals import GoalSpec
+    from tspfl_core import kernels
+    from tspfl_core.goals import GoalSpec
     from tspfl_planner.planning import plan_swing_up
     from tspfl_planner.search import SearchOptions
-    from tspfl_sim.model import Robot, make_spec
-    from tspfl_sim.simulator import Simulator
+    from tspfl_core.model import Robot, make_spec
+    from tspfl_core.simulator import Simulator
     t_import = time.monotonic() - t0
     robot = Robot(make_spec('PA', mass=2.0, length=0.2, inertia=0.05,
                             torque_limit=2.0))

@@ -5,9 +5,9 @@
   <version>0.1.0</version>
   <description>
     Parameter files for every tspfl robot (installed to
-    share/tspfl_bringup/config), the one-command bringup that starts the
-    simulator, planner and controller as processes, and the recorder and
-    review tools.
+    share/tspfl_bringup/config) and the one-command bringup that starts
+    the simulator, planner, controller and recorder as processes and
+    summarizes the run.
   </description>
   <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -17,6 +17,9 @@
   <exec_depend>tspfl_sim</exec_depend>
   <exec_depend>tspfl_controller</exec_depend>
   <exec_depend>tspfl_planner</exec_depend>
+  <exec_depend>tspfl_core</exec_depend>
+  <exec_depend>tspfl_ros</exec_depend>
+  <exec_depend>tspfl_recording</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

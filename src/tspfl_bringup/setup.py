@@ -26,15 +26,12 @@ setup(
     zip_safe=False,
     maintainer='tspfl maintainers',
     maintainer_email='tspfl-maintainers@example.org',
-    description='Parameter files for every tspfl robot (installed to share/tspfl_bringup/config) '
-                'and the one-command bringup (simulator, planner and controller as processes).',
+    description='Parameter files for every tspfl robot (installed to share/tspfl_bringup/config) and the one-command bringup that starts the simulator, planner, controller and recorder as processes and summarizes the run.',
     license='Apache-2.0',
     entry_points={
         # Executables, installed to <prefix>/lib/tspfl_bringup/<name> (setup.cfg).
         'console_scripts': [
             'tspfl_bringup = tspfl_bringup.bringup:main',
-            'tspfl_record = tspfl_bringup.recorder:main',
-            'tspfl_review = tspfl_bringup.review:main',
         ],
     },
 )

@@ -4,20 +4,21 @@
   <name>tspfl_controller</name>
   <version>0.1.0</version>
   <description>
-    Task spaces (y, J, J'q') and the task-space partial feedback
-    linearization law (Shkolnik and Tedrake, Theorems 1 and 2) with PD on y;
-    the controller node.
+    The controller node: tracks a swing-up plan with the task-space PFL
+    law or its joint-torque feedback, then balances at the upright; its
+    supervision (re-planning, rank watch).
   </description>
   <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tspfl_core</exec_depend>
+  <exec_depend>tspfl_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>tspfl_msgs</exec_depend>
-  <exec_depend>tspfl_sim</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>

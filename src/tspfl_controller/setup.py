@@ -18,8 +18,7 @@ setup(
     maintainer='tspfl maintainers',
     maintainer_email='tspfl-maintainers@example.org',
     description=(
-        "Task spaces (y, J, J'q') and the task-space partial feedback linearization law "
-        '(Shkolnik and Tedrake, Theorems 1 and 2) with PD on y; the controller node.'
+        'The controller node: tracks a swing-up plan with the task-space PFL law or its joint-torque feedback, then balances at the upright; its supervision (re-planning, rank watch).'
     ),
     license='Apache-2.0',
     entry_points={

@@ -4,19 +4,20 @@
   <name>tspfl_planner</name>
   <version>0.1.0</version>
   <description>
-    Pruned task-space search for swing-up plans (Shkolnik and Tedrake,
-    Algorithms 1 and 2), its batched kernels and the plan verifier; the
-    planner node and its client.
+    Swing-up planning: the paper's pruned task-space search (Shkolnik and
+    Tedrake, Algorithms 1 and 2), the trajectory optimization that refines
+    a plan to the upright at rest, verification and feedback design; the
+    planner node (service and action) and its client.
   </description>
   <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tspfl_core</exec_depend>
+  <exec_depend>tspfl_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>tspfl_msgs</exec_depend>
-  <exec_depend>tspfl_sim</exec_depend>
-  <exec_depend>tspfl_controller</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>

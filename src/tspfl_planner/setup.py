@@ -18,9 +18,7 @@ setup(
     maintainer='tspfl maintainers',
     maintainer_email='tspfl-maintainers@example.org',
     description=(
-        'Pruned task-space search for swing-up plans (Shkolnik and Tedrake, Algorithms 1 '
-        'and 2), its batched kernels and the plan verifier; the planner node and its '
-        'client.'
+        "Swing-up planning: the paper's pruned task-space search (Shkolnik and Tedrake, Algorithms 1 and 2), the trajectory optimization that refines a plan to the upright at rest, verification and feedback design; the planner node (service and action) and its client."
     ),
     license='Apache-2.0',
     entry_points={

@@ -4,13 +4,15 @@
   <name>tspfl_sim</name>
   <version>0.1.0</version>
   <description>
-    The tspfl robot: N-link planar pendulum model and builder (Pinocchio,
-    URDF in/out), dynamics split by actuation, integrators, energy and
-    centre of mass; the simulator node.
+    The simulator node: steps the core plant (tspfl_core) in lockstep with
+    the controller or in real time, and publishes its joint states, clock
+    and markers.
   </description>
   <maintainer email="tspfl-maintainers@example.org">tspfl maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tspfl_core</exec_depend>
+  <exec_depend>tspfl_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

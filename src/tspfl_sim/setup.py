@@ -18,9 +18,7 @@ setup(
     maintainer='tspfl maintainers',
     maintainer_email='tspfl-maintainers@example.org',
     description=(
-        'The tspfl robot: N-link planar pendulum model and builder (Pinocchio, URDF '
-        'in/out), dynamics split by actuation, integrators, energy and centre of mass; '
-        'the simulator node.'
+        'The simulator node: steps the core plant (tspfl_core) in lockstep with the controller or in real time, and publishes its joint states, clock and markers.'
     ),
     license='Apache-2.0',
     entry_points={

@@ -19,7 +19,7 @@ from msg_samples import make_response
 from rclpy.node import Node
 
 from tspfl_msgs.srv import PlanSwingUp
-from tspfl_sim.spinning import run_node
+from tspfl_ros.spinning import run_node
 
 
 class TrivialPlanServer(Node):

@@ -20,11 +20,11 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from tspfl_msgs.msg import SwingUpPlan
-from tspfl_planner.conversions import plan_to_msg
+from tspfl_ros.messages import plan_to_msg
 from tspfl_planner.planner_node import NODE_DEFAULTS
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
-from tspfl_sim.model import Robot
-from tspfl_sim.spinning import run_node
+from tspfl_core.model import Robot
+from tspfl_ros.spinning import run_node
 
 
 def make_plan_msg(pattern, torque_limit, depth, seed, stamp=None):

@@ -15,7 +15,7 @@ from msg_samples import make_plan
 from rclpy.node import Node
 
 from tspfl_msgs.msg import SwingUpPlan
-from tspfl_sim.spinning import run_node
+from tspfl_ros.spinning import run_node
 
 
 class Talker(Node):

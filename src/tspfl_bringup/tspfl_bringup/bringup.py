@@ -29,7 +29,7 @@ from pathlib import Path
 import yaml
 
 from tspfl_bringup.processes import Child, find_executable, stop_all
-from tspfl_bringup import recording      # the bag of every run
+from tspfl_recording import recorder_process as recording      # the bag of every run
 from tspfl_bringup.summary import format_summary
 
 NODES = (('sim', 'tspfl_sim', 'sim_node'),

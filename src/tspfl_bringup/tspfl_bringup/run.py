@@ -21,12 +21,12 @@ from tspfl_msgs.msg import ControllerState, SwingUpPlan
 
 from tspfl_bringup.summary import (RunSummary, rms_tracking_error,
                                    summarize_motion)
-from tspfl_controller.plan_msgs import seconds
-from tspfl_planner.goals import GoalSpec
+from tspfl_ros.messages import seconds
+from tspfl_core.goals import GoalSpec
 from tspfl_planner.plan_action import Goal, PlanGoal
 from tspfl_planner.progress_display import ProgressDisplay
-from tspfl_sim.model import Robot
-from tspfl_sim.robot_params import declare_robot
+from tspfl_core.model import Robot
+from tspfl_ros.robot_params import declare_robot
 
 
 def _t(stamp) -> float:

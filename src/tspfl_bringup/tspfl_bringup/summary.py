@@ -5,7 +5,7 @@ the tracking error, the reference y_d the controller reported per stamp
 (/controller_state). Everything about the motion (goal levels, theta_com,
 r_com, winding, torques, the balance at the upright) is computed from the
 simulator's own messages; the balance metrics are those of
-:mod:`tspfl_bringup.balance_metrics`, shared with tspfl_review.
+:mod:`tspfl_recording.balance_metrics`, shared with tspfl_review.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from tspfl_bringup.balance_metrics import (BalanceMetrics, balance_metrics,
+from tspfl_recording.balance_metrics import (BalanceMetrics, balance_metrics,
                                            format_balance)
-from tspfl_controller.task_space import make_task_space, task_error
-from tspfl_planner import kernels
-from tspfl_planner.goals import LEVEL_NAMES, GoalSpec, goal_levels, wrap
-from tspfl_sim.model import Robot
+from tspfl_core.task_space import make_task_space, task_error
+from tspfl_core import kernels
+from tspfl_core.goals import LEVEL_NAMES, GoalSpec, goal_levels, wrap
+from tspfl_core.model import Robot
 
 
 @dataclass

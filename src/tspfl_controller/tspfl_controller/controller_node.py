@@ -12,13 +12,13 @@ The control step runs in the /joint_states callback (no timer on the
 critical path): in lockstep the simulator waits for exactly that answer.
 That subscription sits on a small node of its own, ``controller_loop``,
 waited on by a lean wait set in the same thread as this node's executor
-(tspfl_sim.spinning), so the loop does not pay for the wait set of the
+(tspfl_ros.spinning), so the loop does not pay for the wait set of the
 parameters, services, timers and the planner client; with
 ``serialized_io`` it takes the joint states serialized and publishes the
-commands as bytes (tspfl_sim.joint_state_cdr: no Python message objects
+commands as bytes (tspfl_ros.joint_state_cdr: no Python message objects
 per cycle; any other message is deserialized and checked as before). The
 law is
-``tspfl_controller.tracking.tracking_control``: task-space PFL with PD on y
+``tspfl_core.tracking.tracking_control``: task-space PFL with PD on y
 (or the plan's own feedback gains), null-space PD toward the plan's
 actuated joints (Theorem 2), the plan's torque as feed-forward, clipped to
 the limits; run as ``tracking.TrackingLaw`` (compiled for the plans' task
@@ -75,19 +75,19 @@ from std_srvs.srv import Trigger
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_controller.balance import (BALANCING as PHASE_BALANCING,
+from tspfl_core.balance import (BALANCING as PHASE_BALANCING,
                                       LEFT_REGION, TRACKING as PHASE_TRACKING,
                                       PlanLaws)
-from tspfl_controller.plan_msgs import (FEEDBACK_JOINT_TORQUE, PlanError,
+from tspfl_ros.messages import (FEEDBACK_JOINT_TORQUE, PlanError,
                                         plan_key, reference_from_msg)
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
-from tspfl_controller.task_space import PointPolar, make_task_space
-from tspfl_controller.tracking import TrackingGains
-from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
-from tspfl_sim.model import Robot
-from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import (loop_node, run_node, serialized_codecs,
+from tspfl_core.task_space import PointPolar, make_task_space
+from tspfl_core.tracking import TrackingGains
+from tspfl_ros.joint_state_cdr import JointStateReader, JointStateWriter
+from tspfl_core.model import Robot
+from tspfl_ros.robot_params import declare_robot
+from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
 
 _G = TrackingGains()
@@ -283,13 +283,13 @@ class ControllerNode(Node):
         self.target_pub = self.create_publisher(PointStamped, 'task_target',
                                                 reliable)
         # /joint_states in and /effort_command out as serialized messages
-        # (tspfl_sim.joint_state_cdr), unless rclpy does not read or write
+        # (tspfl_ros.joint_state_cdr), unless rclpy does not read or write
         # them so
         n = self.robot.n
         self.state_reader, self.cmd_writer = serialized_codecs(
             self, p['serialized_io'], JointStateReader(self.names, n, n, n),
             JointStateWriter(self.act_names, effort=len(self.A)))
-        # the loop's callback on a small node of its own (tspfl_sim.spinning)
+        # the loop's callback on a small node of its own (tspfl_ros.spinning)
         self.loop = loop_node('controller_loop')
         subscribe_loop(self.loop, JointState, 'joint_states', reliable,
                        self.state_reader, self.on_joint_states_raw,

@@ -8,7 +8,7 @@ upright straight equilibrium at rest; then the same checks as any plan:
     reproduces the next knot (verify.verify_segments);
 (b) closed loop: the controller's laws on the simulator's physics. Along
     the plan, joint-torque feedback with the plan's own time-varying LQR
-    (tspfl_controller.balance.joint_tvlqr, whose terminal cost is the
+    (tspfl_core.balance.joint_tvlqr, whose terminal cost is the
     hold's cost-to-go); after it, the infinite-horizon LQR of the upright
     (upright_hold_gain) for ``BalanceOptions.hold_time`` s. The plan
     passes when the chain is still at level 4 at the end of that hold.
@@ -27,18 +27,19 @@ from typing import Optional
 
 import numpy as np
 
-from tspfl_controller.balance import (HoldLaw, TorqueFeedbackLaw,
+from tspfl_core.balance import (HoldLaw, TorqueFeedbackLaw,
                                       joint_tvlqr, upright_hold_gain)
-from tspfl_planner.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
+from tspfl_core.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
                                  upright_deviation)
-from tspfl_planner.plan import densify
+from tspfl_planner.densify import densify
 from tspfl_planner.progress import poll, report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import state_level, verify_segments
-from tspfl_controller.task_space import make_task_space
-from tspfl_sim.chain import chain_params, rk4_steps
-from tspfl_sim.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.chain import chain_params, rk4_steps
+from tspfl_core.model import Robot
+from tspfl_core.tracked_plan import Hold
 
 
 @dataclass(frozen=True)
@@ -63,15 +64,6 @@ class BalanceOptions:
         if self.torque_weight <= 0:
             raise ValueError('balance.torque_weight: must be > 0')
         return self
-
-
-@dataclass
-class Hold:
-    """What the controller needs to balance after the plan."""
-    position: np.ndarray     # (n,) rad, the upright held
-    gain: np.ndarray         # (l, 2n) N m/rad, N m s/rad
-    period: float            # s
-    region: float            # rad, rad/s
 
 
 @dataclass
@@ -172,18 +164,6 @@ def check_balanced(robot: Robot, plan, *, physics_step: float,
         q=np.array(logs[1]) if record else None,
         dq=np.array(logs[2]) if record else None,
         tau=np.array(logs[3]) if record else None)
-
-
-def com_angle_range(robot: Robot, q) -> float:
-    """Range of the unwound theta_com over the joint angles q (k, n), rad:
-    2 pi or more means the COM circled the pivot."""
-    if len(q) == 0:
-        return 0.0
-    p = chain_params(robot)
-    w = p.com_weights
-    theta = np.cumsum(q, axis=1)
-    angle = np.unwrap(np.arctan2(np.sin(theta) @ w, np.cos(theta) @ w))
-    return float(angle.max() - angle.min())
 
 
 @dataclass

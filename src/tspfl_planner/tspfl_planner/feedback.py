@@ -35,12 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tspfl_controller.tracking import (ReferenceTrajectory, TrackingGains,
+from tspfl_core.tracking import (ReferenceTrajectory, TrackingGains,
                                        feedback_gain_count)
-from tspfl_planner import kernels
+from tspfl_core import kernels
 from tspfl_planner.progress import poll
-from tspfl_planner.search import PLANNING_TASKS
-from tspfl_sim.simulator import period_steps
+from tspfl_core.task_space import PLANNING_TASKS
+from tspfl_core.simulator import period_steps
+from tspfl_core.balance import lqr_gains
 
 #: central-difference step (rad, rad/s and task acceleration units)
 _EPS = 1e-6
@@ -104,7 +105,8 @@ def design_feedback(robot, traj: ReferenceTrajectory, task: str,
     Q = np.diag([options.q_weight] * n + [options.dq_weight] * n)
     R = (options.torque_weight * np.swapaxes(G, 1, 2) @ G
          + options.regularization * np.eye(dim))
-    return lqr_gains(A, B, Q, R, should_stop=should_stop)
+    return lqr_gains(A, B, Q, R, check=lambda: poll(
+        should_stop, 'during the feedback design'))
 
 
 def stack_references(refs) -> dict:
@@ -112,24 +114,6 @@ def stack_references(refs) -> dict:
     ddq, tau): what :func:`tracking_torque_batch` takes."""
     return {name: np.array([getattr(r, name) for r in refs])
             for name in ('y', 'dy', 'ddy', 'q', 'dq', 'ddq', 'tau')}
-
-
-def lqr_gains(A, B, Q, R, terminal=None, should_stop=None) -> np.ndarray:
-    """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
-    B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
-    terminal cost x' terminal x (default Q; A (k, s, s), B (k, s, m),
-    R (k, m, m)), by the backward Riccati recursion."""
-    S = Q.copy() if terminal is None else np.array(terminal, dtype=float)
-    K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
-    for k in range(A.shape[0] - 1, -1, -1):
-        if k % 200 == 0:
-            poll(should_stop, 'during the feedback design')
-        Ak, Bk = A[k], B[k]
-        SB = S @ Bk
-        K[k] = np.linalg.solve(R[k] + Bk.T @ SB, SB.T @ Ak)
-        S = Q + Ak.T @ S @ (Ak - Bk @ K[k])
-        S = 0.5 * (S + S.T)
-    return K
 
 
 def _linearize(p, task, ref, gains, h, steps):
@@ -167,7 +151,7 @@ def _linearize(p, task, ref, gains, h, steps):
 
 
 def tracking_torque_batch(p, task, X, ref, dv, gains: TrackingGains):
-    """The tracking law (tspfl_controller.tracking.tracking_control, its
+    """The tracking law (tspfl_core.tracking.tracking_control, its
     plan-feedback form v = y_d'' + dv, unclipped) at B states X (B, 2n)
     with references ``ref`` (arrays of B rows), vectorized: (tau (B, n),
     G (B, l, p))."""

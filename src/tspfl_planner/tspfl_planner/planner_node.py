@@ -33,13 +33,13 @@ from tspfl_msgs.action import PlanSwingUp as PlanSwingUpAction
 from tspfl_msgs.msg import SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_controller.tracking import TrackingGains
-from tspfl_planner import kernels
+from tspfl_core.tracking import TrackingGains
+from tspfl_core import kernels
 from tspfl_planner.balanced import BalanceOptions
 from tspfl_planner.busy import BusySlot
-from tspfl_planner.conversions import plan_to_msg
+from tspfl_ros.messages import plan_to_msg
 from tspfl_planner.feedback import FeedbackOptions
-from tspfl_planner.goals import LEVEL_BALANCED, GoalSpec
+from tspfl_core.goals import LEVEL_BALANCED, GoalSpec
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
                                     ERROR_INVALID_REQUEST, VerifyOptions,
                                     plan_swing_up, validate_start)
@@ -48,9 +48,9 @@ from tspfl_planner.progress_msgs import progress_to_feedback
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
 from tspfl_planner.shooting import IntervalFunctions, ShootingOptions
-from tspfl_sim.model import Robot
-from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import run_node
+from tspfl_core.model import Robot
+from tspfl_ros.robot_params import declare_robot
+from tspfl_ros.spinning import run_node
 
 #: s between two feedback messages of the action (4 Hz)
 FEEDBACK_PERIOD = 0.25

@@ -30,24 +30,17 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from tspfl_planner import kernels
-from tspfl_planner.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
+from tspfl_core import kernels
+from tspfl_core.task_space import PLANNING_TASKS, TASK_COORD_NAMES
+from tspfl_core.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
                                  whirl_bounds, wrap)
 from tspfl_planner.progress import NAN, report
-from tspfl_sim.model import Robot
+from tspfl_core.model import Robot
 
 #: s of motion between goal tests along a step (the goal region is crossed
 #: in a few tens of ms at the speeds of a swing-up)
 GOAL_CHECK_PERIOD = 0.005
 
-#: task space name -> (chain point, polar coordinates)
-PLANNING_TASKS = {
-    'com_polar': ('com', ('angle', 'radius')),
-    'theta_com': ('com', ('angle',)),
-    'theta_end': ('tip', ('angle',)),
-}
-TASK_COORD_NAMES = {'com_polar': ('theta_com', 'r_com'),
-                    'theta_com': ('theta_com',), 'theta_end': ('theta_end',)}
 
 
 @dataclass(frozen=True)

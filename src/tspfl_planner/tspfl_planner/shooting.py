@@ -14,7 +14,7 @@ ends exactly at the upright straight equilibrium at rest:
 x = (q, q'), u the actuated torques held over an interval of ``interval``
 s, theta' the absolute link rates, and F the interval map: ``substeps``
 classical RK4 steps of the closed-form chain dynamics
-(``tspfl_sim.chain_symbolic``, the simulator's own formula). With 5 ms
+(``tspfl_core.chain_symbolic``, the simulator's own formula). With 5 ms
 substeps the knots match RK4 at 1 ms to about 1e-4, so the plan passes
 the planner's segment check.
 
@@ -42,8 +42,8 @@ from typing import Callable, Optional
 import casadi as ca
 import numpy as np
 
-from tspfl_sim import chain, chain_symbolic
-from tspfl_sim.model import Robot
+from tspfl_core import chain, chain_symbolic
+from tspfl_core.model import Robot
 
 #: bumped when the generated functions change meaning
 _FORMAT = 1

@@ -7,9 +7,9 @@ per 0.15 s), so a whole-plan open-loop replay proves nothing. Two checks instead
     ``fine_step`` with the plan's held torque reproduces the next knot
     within ``tolerance``; every torque within its limit; passive torques
     exactly zero.
-(b) closed loop: the task-space PFL tracking law (``tspfl_controller.tracking``,
+(b) closed loop: the task-space PFL tracking law (``tspfl_core.tracking``,
     the controller node's ``TrackingLaw``) tracks the plan on the simulator
-    node's own physics (``tspfl_sim.chain``: RK4 on the closed-form
+    node's own physics (``tspfl_core.chain``: RK4 on the closed-form
     dynamics, tested against Pinocchio) with the torque limits enforced,
     from the plan's start, and must reach the plan's goal level. Both are
     the nodes' own code, so in lockstep the nodes reproduce this run.
@@ -22,13 +22,13 @@ from typing import Optional
 
 import numpy as np
 
-from tspfl_controller.task_space import make_task_space
-from tspfl_controller.tracking import TrackingGains, TrackingLaw
-from tspfl_planner.goals import GoalSpec, goal_levels, wrap
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import TrackingGains, TrackingLaw
+from tspfl_core.goals import GoalSpec, goal_levels, wrap
 from tspfl_planner.progress import poll
-from tspfl_sim.chain import chain_params, rk4_steps
-from tspfl_sim.dynamics import rk4_step
-from tspfl_sim.model import Robot
+from tspfl_core.chain import chain_params, rk4_steps
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
 
 
 @dataclass

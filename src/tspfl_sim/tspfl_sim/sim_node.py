@@ -25,13 +25,13 @@ Timing (parameter ``mode``):
   MAX_CATCH_UP periods behind the wall clock, sim time slows down instead of
   jumping (said in a throttled warning; real_time_factor on /sim/status).
 
-The math lives in :mod:`tspfl_sim.simulator`; this file only wires it. The
+The math lives in :mod:`tspfl_core.simulator`; this file only wires it. The
 effort-command subscription (and the realtime pacing timer) sit on a small
 node of their own, ``sim_loop``, waited on by a lean wait set, so that the
 loop's callback does not pay for the wait set of everything else
-(:mod:`tspfl_sim.spinning`). With ``serialized_io`` (default) the commands
+(:mod:`tspfl_ros.spinning`). With ``serialized_io`` (default) the commands
 are taken serialized and /joint_states published as bytes
-(:mod:`tspfl_sim.joint_state_cdr`): the same messages, no Python message
+(:mod:`tspfl_ros.joint_state_cdr`): the same messages, no Python message
 objects per cycle; a command with other names, order or sizes is
 deserialized and checked in full.
 """
@@ -58,13 +58,13 @@ from tspfl_msgs.msg import SimulatorStatus
 from tspfl_msgs.srv import ResetSimulation
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tspfl_sim.dynamics import NonFiniteStateError
-from tspfl_sim.joint_state_cdr import JointStateReader, JointStateWriter
-from tspfl_sim.model import Robot, to_urdf
-from tspfl_sim.robot_params import declare_robot
-from tspfl_sim.spinning import (loop_node, run_node, serialized_codecs,
+from tspfl_core.dynamics import NonFiniteStateError
+from tspfl_ros.joint_state_cdr import JointStateReader, JointStateWriter
+from tspfl_core.model import Robot, to_urdf
+from tspfl_ros.robot_params import declare_robot
+from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
-from tspfl_sim.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
+from tspfl_core.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
                                  Simulator, period_steps)
 
 MODES = ('lockstep', 'realtime')

@@ -1,0 +1,513 @@
+"""Joint-torque feedback along a plan that ends upright, and balancing there
+(plain numpy, no rclpy: the controller node and the planner both use it).
+
+At the straight upright pose the (theta_com, r_com) task Jacobian loses
+rank (J_radius vanishes wherever r_com is maximal), so task-space PFL cannot
+be the law that arrives at the upright and stays there. A plan refined to
+the upright equilibrium at rest is tracked instead with a time-varying LQR
+that acts on the actuated torques directly, and after its end the upright
+is held with the infinite-horizon LQR of the equilibrium:
+
+    along the plan   tau = tau_d - K_k [q - q_d; q' - q_d']   (k: period)
+    after its end    tau = -K [q - q*; q']
+
+Both are discrete: the plant they are designed for is the *period map*,
+x = (q, q') -> x after one control period of the simulator's own physics
+(RK4 at the physics step, ``tspfl_core.chain``) with the actuated torque u
+held, linearized by central differences:
+
+    dx_(k+1) = A_k dx_k + B_k du_k,   cost sum dx' Q dx + du' R du,
+    Q = diag(q_weight, dq_weight),    R = torque_weight I   (per period)
+
+The hold gain solves the discrete algebraic Riccati equation at the upright
+(:func:`upright_hold_gain`), the plan's gains the backward Riccati
+recursion along the plan with the hold's cost-to-go S as the terminal cost
+(:func:`joint_tvlqr`), so the last gains of the plan blend into the hold.
+
+Every torque is clipped to the limits; passive joints get exactly 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+from tspfl_core.task_space import (TaskSpace, frozen_instance,
+                                         make_task_space)
+from tspfl_core.tracking import (Reference, ReferenceTrajectory,
+                                       TrackingOutput, feedback_gain_count)
+from tspfl_core.chain import ChainParams, chain_params, rk4_steps
+from tspfl_core.dynamics import check_state
+from tspfl_core.model import Robot
+from tspfl_core.simulator import period_steps
+from tspfl_core.tracked_plan import FEEDBACK_JOINT_TORQUE
+
+#: central-difference step of the period map (rad, rad/s, N m)
+EPS = 1e-6
+#: states linearized per batch
+_CHUNK = 400
+#: how far (rad) a hold position may be from an upright equilibrium
+UPRIGHT_TOLERANCE = 0.1
+
+
+# --- the period map ------------------------------------------------------------
+
+def _params(robot) -> ChainParams:
+    return robot if isinstance(robot, ChainParams) else chain_params(robot)
+
+
+def _period_map(p: ChainParams, q, dq, tau, physics_step: float,
+                steps: int):
+    """(q, dq) (B, n) after ``steps`` RK4 steps of ``physics_step`` s from
+    each row, tau held: the planner's batch RK4 (``kernels.simulate_batch``,
+    parallel, the same ``chain.rk4_step_into`` as the simulator) where the
+    planner is installed, else ``chain.rk4_steps`` row by row."""
+    try:
+        from tspfl_core import kernels
+    except ImportError:             # the controller alone: one at a time
+        out = [rk4_steps(p, q[i], dq[i], tau[i], physics_step, steps)
+               for i in range(q.shape[0])]
+        return (np.array([o[0] for o in out]),
+                np.array([o[1] for o in out]))
+    free = np.full(p.n, np.inf)
+    qo, dqo, _, _, _ = kernels.simulate_batch(
+        p, q, dq, tau, duration=physics_step * steps, substep=physics_step,
+        integrator='rk4', lower=-free, upper=free)
+    return qo, dqo
+
+
+def period_map_jacobians_batch(robot, q, dq, tau, period: float,
+                               physics_step: float):
+    """(A (k, 2n, 2n), B (k, 2n, l)) of the period map at k states q, dq
+    (k, n) with torques tau (k, n) held (their actuated entries are the
+    inputs u; l actuated joints in the robot's order). ``robot``: a Robot
+    or its ChainParams."""
+    p = _params(robot)
+    steps = period_steps(physics_step, period,
+                         names=('physics_step', 'period'))
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    dq = np.atleast_2d(np.asarray(dq, dtype=float))
+    tau = np.atleast_2d(np.asarray(tau, dtype=float))
+    n = p.n
+    act = p.actuated
+    count, l = q.shape[0], act.size
+    if q.shape != (count, n) or dq.shape != (count, n) or \
+            tau.shape != (count, n):
+        raise ValueError(f'q, dq, tau: need ({count}, {n}) each, got '
+                         f'{q.shape}, {dq.shape}, {tau.shape}')
+    A = np.empty((count, 2 * n, 2 * n))
+    B = np.empty((count, 2 * n, l))
+    width = 1 + 4 * n + 2 * l
+    for start in range(0, count, _CHUNK):
+        part = slice(start, min(start + _CHUNK, count))
+        c = part.stop - part.start
+        x0 = np.hstack([q[part], dq[part]])
+        X = np.repeat(x0[:, None], width, 1)
+        U = np.repeat(tau[part][:, None], width, 1)
+        for i in range(2 * n):
+            X[:, 1 + 2 * i, i] += EPS
+            X[:, 2 + 2 * i, i] -= EPS
+        for j, a in enumerate(act):
+            U[:, 1 + 4 * n + 2 * j, a] += EPS
+            U[:, 2 + 4 * n + 2 * j, a] -= EPS
+        X = X.reshape(-1, 2 * n)
+        qo, dqo = _period_map(p, X[:, :n], X[:, n:], U.reshape(-1, n),
+                              physics_step, steps)
+        out = np.hstack([qo, dqo]).reshape(c, width, 2 * n)
+        plus, minus = out[:, 1:1 + 4 * n:2], out[:, 2:1 + 4 * n:2]
+        A[part] = np.swapaxes((plus - minus) / (2 * EPS), 1, 2)
+        plus, minus = out[:, 1 + 4 * n::2], out[:, 2 + 4 * n::2]
+        B[part] = np.swapaxes((plus - minus) / (2 * EPS), 1, 2)
+    return A, B
+
+
+def period_map_jacobians(robot, q, dq, tau, period: float,
+                         physics_step: float):
+    """(A (2n, 2n), B (2n, l)): the linearization of x = (q, q') -> x after
+    ``period`` s of RK4 at ``physics_step`` s with the torque tau (n,) held
+    (``tspfl_core.chain.rk4_steps``, the simulator's physics), by central
+    differences; B's columns are the actuated joints in the robot's
+    order."""
+    A, B = period_map_jacobians_batch(robot, np.asarray(q)[None],
+                                      np.asarray(dq)[None],
+                                      np.asarray(tau)[None], period,
+                                      physics_step)
+    return A[0], B[0]
+
+
+def _weights(n: int, l: int, q_weight, dq_weight, torque_weight):
+    for name, x in (('q_weight', q_weight), ('dq_weight', dq_weight),
+                    ('torque_weight', torque_weight)):
+        if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
+            raise ValueError(f'{name}: must be finite and >= 0, got {x!r}')
+    if q_weight + dq_weight <= 0:
+        raise ValueError('q_weight, dq_weight: at least one must be > 0')
+    if torque_weight <= 0:
+        raise ValueError(f'torque_weight: must be > 0, got {torque_weight}')
+    Q = np.diag([float(q_weight)] * n + [float(dq_weight)] * n)
+    R = float(torque_weight) * np.eye(l)
+    return Q, R
+
+
+# --- the hold at the upright -----------------------------------------------------
+
+def upright_equilibrium(robot, q_star, tolerance: float = UPRIGHT_TOLERANCE):
+    """The upright straight equilibrium nearest ``q_star`` (n,) relative
+    angles: q[0] = pi + 2 pi k0, q[i >= 1] = 2 pi k_i, on q_star's own 2 pi
+    branches. Refuses (ValueError naming ``hold_position``) a q_star farther
+    than ``tolerance`` rad from every such pose, or of the wrong size."""
+    n = _params(robot).n
+    q = np.asarray(q_star, dtype=float).reshape(-1)
+    if q.size != n or not np.all(np.isfinite(q)):
+        raise ValueError(f'hold_position: need {n} finite angles, got '
+                         f'{q.tolist()}')
+    offset = np.zeros(n)
+    offset[0] = math.pi
+    k = np.round((q - offset) / (2 * math.pi))
+    exact = offset + 2 * math.pi * k
+    off = float(np.max(np.abs(q - exact)))
+    if off > tolerance:
+        raise ValueError(f'hold_position: {q.tolist()} is {off:.3g} rad from '
+                         f'the upright straight pose (more than '
+                         f'{tolerance:g} rad)')
+    return exact
+
+
+def dare(A, B, Q, R, *, tolerance: float = 1e-10,
+         max_iterations: int = 200) -> np.ndarray:
+    """S of the discrete algebraic Riccati equation S = Q + A' S A - A' S B
+    (R + B' S B)^-1 B' S A, numpy only: the structured doubling algorithm
+    (quadratic convergence: each iteration doubles the horizon), until the
+    relative change of S is below ``tolerance``, then checked by one
+    Riccati step. Raises ValueError if it does not converge within
+    ``max_iterations`` (e.g. (A, B) not stabilizable)."""
+    s = A.shape[0]
+    I = np.eye(s)
+    Ak = A.copy()
+    G = B @ np.linalg.solve(R, B.T)
+    H = Q.copy()
+    for it in range(max_iterations):
+        with np.errstate(over='ignore', invalid='ignore'):
+            W = np.linalg.solve(I + G @ H, np.hstack([Ak, G]))
+            WA, WG = W[:, :s], W[:, s:]
+            H_new = H + Ak.T @ H @ WA
+            G = G + Ak @ WG @ Ak.T
+            Ak = Ak @ WA
+        H_new = 0.5 * (H_new + H_new.T)
+        G = 0.5 * (G + G.T)
+        if not np.all(np.isfinite(H_new)):
+            break
+        change = np.max(np.abs(H_new - H)) / max(np.max(np.abs(H_new)),
+                                                 1e-300)
+        H = H_new
+        if change < tolerance:
+            # the residual of one Riccati step from H
+            SB = H @ B
+            K = np.linalg.solve(R + B.T @ SB, SB.T @ A)
+            S1 = Q + A.T @ H @ (A - B @ K)
+            residual = np.max(np.abs(S1 - H)) / np.max(np.abs(H))
+            if residual < 1e-6:
+                return H
+            raise ValueError(f'dare: the doubling converged to a matrix '
+                             f'that is not a Riccati solution (relative '
+                             f'residual {residual:.2e})')
+    raise ValueError(f'dare: the Riccati iteration did not converge to '
+                     f'{tolerance:g} relative in {max_iterations} doubling '
+                     f'iterations (is (A, B) stabilizable?)')
+
+
+def upright_hold_gain(robot, q_star, period: float, physics_step: float,
+                      q_weight: float = 10.0, dq_weight: float = 1.0,
+                      torque_weight: float = 1.0
+                      ) -> Tuple[np.ndarray, np.ndarray]:
+    """(K (l, 2n), S (2n, 2n)): the infinite-horizon discrete LQR of the
+    upright straight equilibrium nearest ``q_star`` (relative angles, see
+    :func:`upright_equilibrium`) for the period map (``period`` s of RK4 at
+    ``physics_step`` s, torque held), u = -K [q - q*; q'], and its
+    cost-to-go x' S x. Costs per period: Q = diag(q_weight (n), dq_weight
+    (n)), R = torque_weight I. Raises ValueError if the Riccati equation has
+    no stabilizing solution."""
+    p = _params(robot)
+    n, l = p.n, p.actuated.size
+    if l == 0:
+        raise ValueError('upright_hold_gain: the robot has no actuated joint')
+    Q, R = _weights(n, l, q_weight, dq_weight, torque_weight)
+    q_eq = upright_equilibrium(p, q_star)
+    A, B = period_map_jacobians(p, q_eq, np.zeros(n), np.zeros(n), period,
+                                physics_step)
+    S = dare(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    rho = float(np.max(np.abs(np.linalg.eigvals(A - B @ K))))
+    if not rho < 1.0:
+        raise ValueError(f'upright_hold_gain: the closed loop is not stable '
+                         f'(spectral radius {rho:.6f})')
+    return K, S
+
+
+# --- the time-varying LQR along a plan --------------------------------------------
+
+def lqr_gains(A, B, Q, R, terminal=None, check=None) -> np.ndarray:
+    """Finite-horizon discrete LQR: K (k, m, s) for x_(i+1) = A_i x_i +
+    B_i u_i, u_i = -K_i x_i, minimizing sum x' Q x + u' R_i u with the
+    terminal cost x' terminal x (default Q; A (k, s, s), B (k, s, m),
+    R (k, m, m)), by the backward Riccati recursion. ``check()``, when
+    given, is called every 200 steps (it may raise to stop the design)."""
+    S = Q.copy() if terminal is None else np.array(terminal, dtype=float)
+    K = np.empty((A.shape[0], B.shape[2], A.shape[1]))
+    for k in range(A.shape[0] - 1, -1, -1):
+        if check is not None and k % 200 == 0:
+            check()
+        Ak, Bk = A[k], B[k]
+        SB = S @ Bk
+        K[k] = np.linalg.solve(R[k] + Bk.T @ SB, SB.T @ Ak)
+        S = Q + Ak.T @ S @ (Ak - Bk @ K[k])
+        S = 0.5 * (S + S.T)
+    return K
+
+
+def joint_tvlqr(robot, traj: ReferenceTrajectory, period: float,
+                physics_step: float, terminal_S, q_weight: float = 10.0,
+                dq_weight: float = 1.0, torque_weight: float = 1.0
+                ) -> np.ndarray:
+    """K (k, l, 2n), k = feedback_gain_count(traj.duration, period): the
+    finite-horizon discrete LQR on the actuated torques along the plan, gain
+    i held from i * period s: tau = tau_d - K_i [q - q_d; q' - q_d']. A_i,
+    B_i linearize the period map at the plan's state at i * period with its
+    torque there held; the terminal cost is x' terminal_S x (the hold's
+    cost-to-go from :func:`upright_hold_gain`, so the plan hands over to the
+    hold smoothly); per-period costs as in :func:`upright_hold_gain`."""
+    p = _params(robot)
+    n, l = p.n, p.actuated.size
+    Q, R = _weights(n, l, q_weight, dq_weight, torque_weight)
+    S = np.asarray(terminal_S, dtype=float)
+    if S.shape != (2 * n, 2 * n) or not np.all(np.isfinite(S)):
+        raise ValueError(f'terminal_S: need a finite ({2 * n}, {2 * n}) '
+                         f'matrix, got shape {S.shape}')
+    count = feedback_gain_count(traj.duration, period)
+    refs = [traj.at(i * period) for i in range(count)]
+    q = np.array([r.q for r in refs])
+    dq = np.array([r.dq for r in refs])
+    tau = np.array([r.tau for r in refs])
+    A, B = period_map_jacobians_batch(p, q, dq, tau, period, physics_step)
+    return lqr_gains(A, B, Q, np.repeat(R[None], count, 0),
+                     terminal=0.5 * (S + S.T))
+
+
+# --- the laws --------------------------------------------------------------------
+
+def _check_gain(K, l: int, n: int, name: str) -> np.ndarray:
+    K = np.asarray(K, dtype=float)
+    if K.shape != (l, 2 * n):
+        raise ValueError(f'{name}: need shape ({l}, {2 * n}), got '
+                         f'{K.shape}')
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f'{name}: holds NaN or inf')
+    return K
+
+
+class _Output:
+    """The torque and the task-space report of the joint-torque laws."""
+
+    def __init__(self, robot: Robot, task: Optional[TaskSpace]):
+        self.robot = robot
+        self.task = task if task is not None else make_task_space('com_polar')
+        self.act = (slice(robot.passive.size, None) if robot.passive_leading
+                    else robot.actuated)
+        self.limits = robot.torque_limits[self.act]
+        p = getattr(self.task, 'dim', None)
+        self.p = p if isinstance(p, int) else 2
+
+    def make(self, q, dq, tau_a, y_ref, plan_feedback: bool):
+        robot = self.robot
+        n = robot.n
+        sat = np.abs(tau_a) > self.limits
+        tau, tau_unclipped = np.zeros(n), np.zeros(n)
+        tau[self.act] = np.clip(tau_a, -self.limits, self.limits)
+        tau_unclipped[self.act] = tau_a
+        saturated = np.zeros(n, dtype=bool)
+        saturated[self.act] = sat
+        try:
+            ts = self.task.compute(robot, q, dq)
+            y, dy = ts.y, ts.dy
+        except ValueError:              # e.g. the COM at the pivot
+            y = dy = np.full(self.p, np.nan)
+        if y_ref is not None and np.shape(y_ref) == np.shape(y):
+            err = np.asarray(y_ref, dtype=float) - y
+            periodic = np.array(getattr(self.task, 'periodic', ()),
+                                dtype=bool)
+            if periodic.size == err.size:
+                err = np.where(periodic,
+                               np.pi - np.mod(np.pi - err, 2.0 * np.pi), err)
+        else:
+            err = np.zeros_like(y)
+        return frozen_instance(
+            TrackingOutput, tau=tau, tau_unclipped=tau_unclipped,
+            v=np.zeros_like(y), y=y, dy=dy, error=err, saturated=saturated,
+            sigma_min=math.inf, rank_ok=True, plan_feedback=plan_feedback)
+
+
+class TorqueFeedbackLaw:
+    """Tracking a plan with joint-torque feedback gains: ``law(q, dq, ref)``
+    -> a TrackingOutput with tau_actuated = ref.tau_actuated - ref.K [q -
+    ref.q; q' - ref.q'], ref.K (l, 2n) the plan's gain of the period,
+    clipped to the limits, passive torque exactly 0. Where ref.K is None
+    (after the plan's end) ``fallback_gain`` (l, 2n) is used, or none (the
+    planned torque alone). y, y' and the error are reported in ``task``
+    (default com_polar: theta_com, r_com); v is zero, sigma_min inf and
+    rank_ok True (no Jbar is involved). Raises ValueError for a non-finite
+    or wrongly sized state or reference (as TrackingLaw does)."""
+
+    def __init__(self, robot: Robot, task: Optional[TaskSpace] = None, *,
+                 fallback_gain=None):
+        self.robot = robot
+        self._out = _Output(robot, task)
+        self.task = self._out.task
+        l, n = robot.actuated.size, robot.n
+        self.fallback_gain = (None if fallback_gain is None else
+                              _check_gain(fallback_gain, l, n,
+                                          'fallback_gain'))
+
+    def __call__(self, q, dq, ref: Reference) -> TrackingOutput:
+        robot = self.robot
+        q, dq = check_state(robot, q, dq)
+        n, l = robot.n, robot.actuated.size
+        rq, rdq, rtau = check_state(robot, ref.q, ref.dq, ref.tau)
+        act = self._out.act
+        K = ref.K if ref.K is not None else self.fallback_gain
+        tau_a = rtau[act].copy()
+        if K is not None:
+            K = np.asarray(K, dtype=float)
+            if K.shape != (l, 2 * n):
+                raise ValueError(f'ref.K: need a joint-torque gain of shape '
+                                 f'({l}, {2 * n}), got {K.shape}')
+            tau_a = tau_a - K @ np.concatenate((q - rq, dq - rdq))
+        if not np.all(np.isfinite(tau_a)):
+            raise ValueError('ref: non-finite torque from the reference or '
+                             'its gain')
+        return self._out.make(q, dq, tau_a, ref.y, ref.K is not None)
+
+
+class HoldLaw:
+    """Balancing at an equilibrium with a constant gain: ``law(q, dq)`` ->
+    (output, inside, deviation): tau_actuated = -gain [q - position; q'],
+    clipped, passive torque exactly 0; deviation = max(|q - position|,
+    |q'|) (rad, rad/s), inside = deviation <= region. ``output`` is a
+    TrackingOutput as TorqueFeedbackLaw's (y_desired: the task coordinates
+    of the position). Refuses (ValueError naming the argument) a malformed
+    position, gain or region."""
+
+    def __init__(self, robot: Robot, position, gain, region: float,
+                 task: Optional[TaskSpace] = None):
+        n, l = robot.n, robot.actuated.size
+        pos = np.asarray(position, dtype=float)
+        if pos.shape != (n,) or not np.all(np.isfinite(pos)):
+            raise ValueError(f'position: need {n} finite angles, got '
+                             f'{np.ravel(pos).tolist()}')
+        self.gain = _check_gain(gain, l, n, 'gain')
+        if not (isinstance(region, (int, float)) and math.isfinite(region)
+                and region > 0):
+            raise ValueError(f'region: must be finite and > 0, got '
+                             f'{region!r}')
+        self.robot, self.position, self.region = robot, pos, float(region)
+        self._out = _Output(robot, task)
+        self.task = self._out.task
+        try:
+            self.y_position = self.task.compute(robot, pos, np.zeros(n)).y
+        except ValueError:
+            self.y_position = None
+        self.reference = Reference(
+            y=(self.y_position if self.y_position is not None
+               else np.full(self._out.p, np.nan)),
+            dy=np.zeros(self._out.p), ddy=np.zeros(self._out.p), q=pos,
+            dq=np.zeros(n), ddq=np.zeros(n), tau=np.zeros(n))
+
+    def __call__(self, q, dq):
+        q, dq = check_state(self.robot, q, dq)
+        dx = np.concatenate((q - self.position, dq))
+        tau_a = -(self.gain @ dx)
+        deviation = float(np.max(np.abs(dx)))
+        out = self._out.make(q, dq, tau_a, self.y_position, True)
+        return out, deviation <= self.region, deviation
+
+
+# --- which law runs when: the controller's plan logic -------------------------------
+
+TRACKING = 'tracking'           # along the plan
+HOLDING = 'holding'             # after a plan without a hold: its last pose
+BALANCING = 'balancing'         # after a plan with a hold: the hold law
+LEFT_REGION = 'left the hold region'   # latched until another plan
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One control step of :class:`PlanLaws`: the phase, the law's output
+    and the reference it tracked (None once the hold's region was left),
+    and the hold's deviation (rad, rad/s; nan outside the hold)."""
+    phase: str
+    out: Optional[TrackingOutput]
+    ref: Optional[Reference]
+    deviation: float = math.nan
+
+
+class PlanLaws:
+    """The laws of one tracked plan (``tracked_plan.TrackedPlan``) and when
+    each runs, for the controller node (plain, no rclpy):
+
+    - along the plan (t <= duration): task-space PFL (``TrackingLaw`` with
+      ``gains``) for FEEDBACK_TASK_ACCELERATION plans, joint-torque feedback
+      (:class:`TorqueFeedbackLaw` with the plan's gains) for
+      FEEDBACK_JOINT_TORQUE plans;
+    - after it, with a hold: BALANCING with :class:`HoldLaw` for as long as
+      the state stays in the hold's region; the first step outside returns
+      LEFT_REGION (with the hold's output, for the report) and every later
+      one LEFT_REGION without an output, until the plan is replaced;
+    - after it, without a hold: HOLDING, the same law on the plan's last
+      pose at rest (a joint-torque plan with its last gain).
+
+    ``step`` raises ValueError where the law does (a non-finite or wrongly
+    sized state)."""
+
+    def __init__(self, robot: Robot, tracked, gains=None):
+        from tspfl_core.tracking import TrackingGains, TrackingLaw
+        self.robot = robot
+        self.traj = tracked.trajectory
+        self.duration = self.traj.duration
+        self.task = make_task_space(tracked.task)
+        self.joint_torque = tracked.feedback_kind == FEEDBACK_JOINT_TORQUE
+        if self.joint_torque:
+            K = self.traj.feedback_gains
+            self.law = TorqueFeedbackLaw(
+                robot, self.task, fallback_gain=None if K is None else K[-1])
+        else:
+            self.law = TrackingLaw(robot, self.task,
+                                   gains if gains is not None
+                                   else TrackingGains())
+        h = tracked.hold
+        self.hold = (None if h is None else
+                     HoldLaw(robot, h.position, h.gain, h.region, self.task))
+        self.left_at: Optional[float] = None     # plan time, s
+        self.left_deviation = math.nan
+
+    def phase_at(self, t: float) -> str:
+        """The phase at plan time ``t`` (s), before the region test."""
+        if self.left_at is not None:
+            return LEFT_REGION
+        if t <= self.duration:
+            return TRACKING
+        return BALANCING if self.hold is not None else HOLDING
+
+    def step(self, t: float, q, dq) -> PlanStep:
+        phase = self.phase_at(t)
+        if phase == LEFT_REGION:
+            return PlanStep(phase, None, None, self.left_deviation)
+        if phase != BALANCING:
+            ref = self.traj.at(t)
+            return PlanStep(phase, self.law(q, dq, ref), ref)
+        out, inside, deviation = self.hold(q, dq)
+        if not inside:
+            self.left_at, self.left_deviation = t, deviation
+            phase = LEFT_REGION
+        return PlanStep(phase, out, self.hold.reference, deviation)

@@ -1,0 +1,1 @@
+"""Recording (rosbag2 MCAP) and review of tspfl runs."""

@@ -1,0 +1,1 @@
+"""ROS plumbing shared by the tspfl nodes: QoS, stamps, spinning, CDR, parameters, message conversion."""
