@@ -4,13 +4,12 @@ Pinocchio. No rclpy."""
 import numpy as np
 import pytest
 
-from math_helpers import random_robot
+from math_helpers import PATTERNS, random_robot
 
 from tspfl_core.chain import chain_params, dynamics, rk4_steps
 from tspfl_core.dynamics import rk4_step, split_dynamics
 from tspfl_core.model import Robot
 
-PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
 
 
 @pytest.mark.parametrize('pattern', PATTERNS)

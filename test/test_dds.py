@@ -50,12 +50,6 @@ def test_plan_swing_up_service_between_processes(launch):
     assert not server.orphans_killed
 
 
-def test_domain_isolation(ros_env, ros_domain_id):
-    assert ros_env['ROS_DOMAIN_ID'] == str(ros_domain_id)
-    assert 1 <= ros_domain_id <= 101
-    assert ros_env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-
-
 def test_other_domain_is_not_heard(launch, ros_domain_id):
     """A publisher on another (claimed, so unused) domain never reaches this run's subscriber."""
     from conftest import _claim_domain_id

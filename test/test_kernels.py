@@ -9,8 +9,8 @@ from tspfl_core.task_space import make_task_space
 from tspfl_core import kernels
 from tspfl_core.dynamics import rk4_step, split_dynamics, total_energy
 from tspfl_core.model import Robot
+from math_helpers import PATTERNS
 
-PATTERNS = ['PA', 'AP', 'AAAAA', 'PAAAA', 'PAPAA', 'PAPAP', 'PAPAAPAAPA']
 
 
 def random_states(robot, rng, count=40):

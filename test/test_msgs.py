@@ -20,19 +20,52 @@ def test_interfaces_exist():
             'ControllerState.msg'} <= names
 
 
+def _field_names(lines):
+    """Field names of one section of a definition (constants left out)."""
+    names = []
+    for line in lines:
+        definition = line.partition('#')[0].strip()
+        if definition and '=' not in definition:
+            names.append(definition.split()[1])
+    return names
+
+
+def _sections(path):
+    sections, current = [], []
+    for line in path.read_text().splitlines():
+        if line.strip() == '---':
+            sections.append(current)
+            current = []
+        else:
+            current.append(line)
+    return sections + [current]
+
+
 @pytest.mark.parametrize('path', INTERFACE_FILES, ids=lambda p: f'{p.parent.name}/{p.stem}')
-def test_interface_imports(path):
+def test_the_generated_classes_have_the_fields_of_the_definitions(path):
     module = importlib.import_module(f'tspfl_msgs.{path.parent.name}')
     cls = getattr(module, path.stem)
-    if path.suffix == '.srv':
-        cls.Request()
-        cls.Response()
-    elif path.suffix == '.action':
-        cls.Goal()
-        cls.Result()
-        cls.Feedback()
-    else:
-        cls()
+    parts = {'.srv': ('Request', 'Response'),
+             '.action': ('Goal', 'Result', 'Feedback')}.get(path.suffix)
+    classes = [getattr(cls, part) for part in parts] if parts else [cls]
+    sections = _sections(path)
+    assert len(sections) == len(classes)
+    for part, lines in zip(classes, sections):
+        assert list(part.get_fields_and_field_types()) == _field_names(lines), part
+        part()          # and it can be built with every field at its default
+
+
+def test_core_constants_are_the_message_constants():
+    """The core names goal levels and feedback kinds without importing the
+    messages (it has no ROS); these are the values the messages carry."""
+    from tspfl_core import goals, tracked_plan
+    from tspfl_msgs.msg import SwingUpPlan
+    assert (goals.LEVEL_COM_UPRIGHT, goals.LEVEL_NO_WHIRL, goals.LEVEL_STRAIGHT,
+            goals.LEVEL_BALANCED) == (
+        SwingUpPlan.GOAL_LEVEL_COM_UPRIGHT, SwingUpPlan.GOAL_LEVEL_NO_WHIRL,
+        SwingUpPlan.GOAL_LEVEL_STRAIGHT, SwingUpPlan.GOAL_LEVEL_BALANCED)
+    assert (tracked_plan.FEEDBACK_TASK_ACCELERATION, tracked_plan.FEEDBACK_JOINT_TORQUE) == (
+        SwingUpPlan.FEEDBACK_TASK_ACCELERATION, SwingUpPlan.FEEDBACK_JOINT_TORQUE)
 
 
 def _definition_lines(path):

@@ -94,18 +94,18 @@ def descriptor(param: Param) -> ParameterDescriptor:
     if param.choices:
         constraints.append('one of ' + ', '.join(param.choices))
     scalar = not param.is_array and not isinstance(param.default, bool)
-    if scalar and isinstance(param.default, float) and (
-            param.low is not None or param.high is not None):
-        d.floating_point_range = [FloatingPointRange(
-            from_value=-_MAX if param.low is None else float(param.low),
-            to_value=_MAX if param.high is None else float(param.high),
-            step=0.0)]
-    elif scalar and isinstance(param.default, int) and (
-            param.low is not None or param.high is not None):
-        d.integer_range = [IntegerRange(
-            from_value=-_INT_MAX if param.low is None else int(param.low),
-            to_value=_INT_MAX if param.high is None else int(param.high),
-            step=0)]
+    bounded = param.low is not None or param.high is not None
+    if scalar and bounded and isinstance(param.default, (int, float)):
+        real = isinstance(param.default, float)
+        kind, top, cast = ((FloatingPointRange, _MAX, float) if real
+                           else (IntegerRange, _INT_MAX, int))
+        span = [kind(from_value=-top if param.low is None else cast(param.low),
+                     to_value=top if param.high is None else cast(param.high),
+                     step=cast(0))]
+        if real:
+            d.floating_point_range = span
+        else:
+            d.integer_range = span
     elif param.is_array and param.range_text():
         constraints.append(f'every element in {param.range_text()[:-5]}')
     d.additional_constraints = '; '.join(constraints)
