@@ -9,48 +9,31 @@ stamp, N m), /clock (sim time), /robot_description (URDF, transient-local),
 joint; header.stamp = the stamp of the /joint_states they answer), and
 /sim/reset (tspfl_msgs/srv/ResetSimulation).
 
-Timing (parameter ``mode``):
-- ``lockstep`` (default): after publishing the state at time t the
-  simulator waits for the command stamped t, applies it (zero-order hold)
-  for ``publish_period`` (``publish_period / physics_step`` RK4 steps) and
-  publishes the state at t + publish_period. Deterministic, as fast as the
-  CPUs allow. Commands for an earlier state are ignored (counted as stale).
-  Without an answer the simulator keeps waiting, sim time standing still:
-  it republishes the state every ``lockstep.resend_period`` of wall time (a
-  late or restarted controller picks it up), says once that it waits, and
-  keeps serving its reset service and parameters.
-- ``realtime``: paced by the wall clock (times ``realtime.real_time_factor``);
-  the latest accepted command is held, and replaced by zero torque when none
-  arrived for ``realtime.command_timeout`` of sim time. More than
-  MAX_CATCH_UP periods behind the wall clock, sim time slows down instead of
-  jumping (said in a throttled warning; real_time_factor on /sim/status).
-
-The math lives in :mod:`tspfl_core.simulator`; this file only wires it. The
-effort-command subscription (and the realtime pacing timer) sit on a small
-node of their own, ``sim_loop``, waited on by a lean wait set, so that the
-loop's callback does not pay for the wait set of everything else
-(:mod:`tspfl_ros.spinning`). With ``serialized_io`` (default) the commands
-are taken serialized and /joint_states published as bytes
-(:mod:`tspfl_ros.joint_state_cdr`): the same messages, no Python message
-objects per cycle; a command with other names, order or sizes is
-deserialized and checked in full.
+The rules (lockstep and realtime timing, refusals, status, reset) are in
+:mod:`tspfl_sim.sim_core`, the parameters in :mod:`tspfl_sim.sim_parameters`,
+the plant in :mod:`tspfl_core.simulator`; this file turns messages into
+calls and answers into messages and log lines. The effort-command
+subscription (and the realtime pacing timer) sit on a small node of their
+own, ``sim_loop``, waited on by a lean wait set (:mod:`tspfl_ros.spinning`).
+With ``serialized_io`` (default) the commands are taken serialized and
+/joint_states published as bytes (:mod:`tspfl_ros.joint_state_cdr`); a
+command with other names, order or sizes is parsed in full with every size
+checked, and bytes that are no JointState are refused like any malformed
+command. An unexpected error in a callback is caught here: the core drops
+the held command (zero torque), the error is logged, the node runs on.
 """
 
 from __future__ import annotations
 
-import math
 import time
+import traceback
 
 import numpy as np
-from builtin_interfaces.msg import Time
+import rclpy
 from geometry_msgs.msg import Point, PointStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
-                       ReliabilityPolicy)
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
@@ -58,209 +41,117 @@ from tspfl_msgs.msg import SimulatorStatus
 from tspfl_msgs.srv import ResetSimulation
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tspfl_core.dynamics import NonFiniteStateError
-from tspfl_ros.joint_state_cdr import JointStateReader, JointStateWriter
 from tspfl_core.model import Robot, to_urdf
+from tspfl_core.simulator import CommandError
+from tspfl_ros import qos
+from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
+                                       MalformedMessage, parse_joint_state)
+from tspfl_ros.parameters import declare, watch
 from tspfl_ros.robot_params import declare_robot
 from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
-from tspfl_core.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
-                                 Simulator, period_steps)
-
-MODES = ('lockstep', 'realtime')
-
-#: name -> (default, description with units); typed from the default
-PARAMETERS = {
-    'mode': ('lockstep', "timing: 'lockstep' (each publish period waits for "
-                         "the controller's command: deterministic, as fast as "
-                         "the CPUs allow) or 'realtime' (wall-clock paced)"),
-    'physics_step': (0.001, 's, RK4 integration step'),
-    'publish_period': (0.002, 's, period of /joint_states and /clock; in '
-                              'lockstep the sim time advanced per command. A '
-                              'whole multiple of physics_step'),
-    'clock_period': (0.01, 's of sim time between /clock messages (0 = '
-                           'every publish period). Nodes with use_sim_time '
-                           'follow /clock; the control loop runs on '
-                           '/joint_states, so a coarser clock spares every '
-                           'subscriber a callback per period'),
-    'lockstep.resend_period': (0.2, 's of wall time: in lockstep, republish '
-                                    'the waiting state this often until its '
-                                    'command arrives'),
-    'realtime.real_time_factor': (1.0, 'sim seconds per wall second in '
-                                       'realtime mode'),
-    'realtime.command_timeout': (0.1, 's of sim time: in realtime mode, '
-                                      'apply zero torque when no command '
-                                      'arrived for this long'),
-    'marker_period': (0.04, 's of sim time between /markers messages (0 = '
-                            'none)'),
-    'status_period': (0.5, 's of wall time between /sim/status messages'),
-    'report_period': (1.0, 's of wall time: at most one warning per kind of '
-                           'refused or clipped command in this time'),
-    'frame_id': ('base_link', 'frame of the pivot: /markers and /sim/status '
-                              'header frame (the URDF root link)'),
-    'serialized_io': (True, 'take /effort_command and publish /joint_states '
-                            'serialized (rclpy raw subscription, publish of '
-                            'bytes: the same messages, no Python message '
-                            'objects per cycle); false = plain messages'),
-}
-ARRAY_PARAMETERS = {
-    'initial_position': 'rad, initial relative joint angles, one per joint '
-                        '(unset = hanging at rest)',
-    'initial_velocity': 'rad/s, initial joint velocities, one per joint '
-                        '(unset = 0)',
-}
+from tspfl_ros.stamps import ns_of, set_stamp, stamp_of
+from tspfl_ros.throttle import ThrottledLog
+from tspfl_sim.sim_core import SimConfig, SimCore
+from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
-#: realtime: at most this many publish periods are integrated at once to
-#: catch up with the wall clock; further behind, sim time slows down instead
-#: (as a simulator that cannot keep up does), so that the controller still
-#: sees every period
-MAX_CATCH_UP = 5
-
-
-def stamp_of(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def ns_of(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-class ThrottledWarning:
-    """At most one warning per key every ``period`` s of wall time, saying
-    how many were swallowed in between."""
-
-    def __init__(self, logger, period: float):
-        self.logger, self.period = logger, period
-        self.last, self.swallowed = {}, {}
-
-    def __call__(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self.last.get(key, -math.inf) >= self.period:
-            more = self.swallowed.pop(key, 0)
-            self.logger.warning(text + (f' ({more} more like it since the last'
-                                        f' report)' if more else ''))
-            self.last[key] = now
-        else:
-            self.swallowed[key] = self.swallowed.get(key, 0) + 1
 
 
 class SimNode(Node):
 
-    def __init__(self):
-        super().__init__('sim')
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
         self.robot = Robot(declare_robot(self))
-        p = {}
-        for name, (default, description) in PARAMETERS.items():
-            p[name] = self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)).value
-        for name, description in ARRAY_PARAMETERS.items():
-            p[name] = self.declare_parameter(
-                name, Parameter.Type.DOUBLE_ARRAY,
-                ParameterDescriptor(description=description)).value
-        if p['mode'] not in MODES:
-            raise ValueError(f"mode: must be one of {MODES}, got {p['mode']!r}")
-        self.lockstep = p['mode'] == 'lockstep'
-        self.period_steps = period_steps(p['physics_step'], p['publish_period'])
-        self.sim = Simulator(self.robot, p['physics_step'])
-        self.initial = self.sim.initial_state(p['initial_position'],
-                                              p['initial_velocity'])
-        self.sim.q, self.sim.dq = (x.copy() for x in self.initial)
-        self.period_ns = self.period_steps * self.sim.step_ns
-        for name in ('lockstep.resend_period', 'realtime.real_time_factor',
-                     'status_period', 'report_period'):
-            if not (math.isfinite(p[name]) and p[name] > 0):
-                raise ValueError(f'{name}: must be > 0, got {p[name]}')
-        for name in ('realtime.command_timeout', 'marker_period',
-                     'clock_period'):
-            if not (math.isfinite(p[name]) and p[name] >= 0):
-                raise ValueError(f'{name}: must be >= 0, got {p[name]}')
-        self.params = p
+        p = declare(self, SIM_PARAMETERS)
+        self.core = core = SimCore(self.robot, SimConfig.from_parameters(p),
+                                   time.monotonic())
+        self.sim = core.sim
         self.frame_id = p['frame_id']
-        self.names = list(self.robot.joint_names)
-        self.checker = CommandChecker(self.robot)
-        self.warn = ThrottledWarning(self.get_logger(), p['report_period'])
+        self.max_command_bytes = p['max_command_bytes']
+        log = self.get_logger()
+        self.warn = ThrottledLog(log.warning, p['report_period'])
+        self.report_error = ThrottledLog(log.error, p['report_period'])
 
-        # bookkeeping reported on /sim/status
-        self.accepted = self.stale = self.clipped_count = self.resets = 0
-        self.refused = [0] * len(REFUSAL_KINDS)
-        self.last_refusal = ''
-        self.last_command = None            # simulator.Command
-        self.diverged = False
-        self.waiting_since = time.monotonic()
-        self.said_waiting = False
-        self.last_publish_wall = 0.0
-        self.target = None                  # (stamp ns, (3,) point)
-        self.next_marker_ns = 0
-        self.markers = None                 # MarkerArray, built on first use
-        self.next_clock_ns = 0
-        self.status_wall = (time.monotonic(), 0)
-        self.timing = [0, 0.0, 0.0]         # periods, step s, cycle s
-        self.last_status_push = 0.0
-
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                              reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        # /joint_states keeps 1000 samples (2 s at 500 Hz) for slow reliable
-        # readers (the bringup's summary, a recorder, a viewer): in lockstep
-        # the loop runs faster than real time, and a keep-last writer drops
-        # what a reader has not acknowledged once its history is full (with
-        # depth 10 a slow reader can miss the few states in the goal region)
-        states_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                                reliability=ReliabilityPolicy.RELIABLE)
         self.js_pub = self.create_publisher(JointState, 'joint_states',
-                                            states_qos)
-        self.clock_pub = self.create_publisher(ClockMsg, 'clock', reliable)
-        self.description_pub = self.create_publisher(String,
-                                                     'robot_description',
-                                                     latched)
-        self.marker_pub = self.create_publisher(MarkerArray, 'markers', reliable)
+                                            qos.JOINT_STATES)
+        self.clock_pub = self.create_publisher(ClockMsg, 'clock', qos.RELIABLE)
+        self.description_pub = self.create_publisher(
+            String, 'robot_description', qos.LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, 'markers',
+                                                qos.RELIABLE)
         self.status_pub = self.create_publisher(SimulatorStatus, '~/status',
-                                                reliable)
-        # /effort_command in and /joint_states out as serialized messages
-        # (joint_state_cdr.py), unless rclpy does not read or write them so
-        n, l = self.robot.n, len(self.checker.actuated_names)
+                                                qos.RELIABLE)
+        n, act = self.robot.n, core.checker.actuated_names
         self.command_reader, self.js_writer = serialized_codecs(
             self, p['serialized_io'],
-            JointStateReader(self.checker.actuated_names, effort=l),
-            JointStateWriter(self.names, n, n, n))
-        # the loop's callback on a small node of its own (spinning.py)
+            JointStateReader(act, effort=len(act)),
+            JointStateWriter(core.names, n, n, n))
         self.loop = loop_node('sim_loop')
-        subscribe_loop(self.loop, JointState, 'effort_command', reliable,
-                       self.command_reader, self.on_command_raw,
-                       self.on_command)
+        subscribe_loop(self.loop, JointState, 'effort_command', qos.RELIABLE,
+                       self.command_reader, self.guard(self.on_command_raw),
+                       self.guard(self.on_command))
         self.create_subscription(PointStamped, 'task_target',
-                                 self.on_target, reliable)
+                                 self.guard(self.on_target), qos.RELIABLE)
         self.create_service(ResetSimulation, '~/reset', self.on_reset)
         steady = Clock(clock_type=STEADY)
-        self.create_timer(p['status_period'], self.publish_status, clock=steady)
-        if self.lockstep:
-            self.create_timer(min(0.05, p['lockstep.resend_period']),
-                              self.on_lockstep_watchdog, clock=steady)
+        self.status_timer = self.create_timer(
+            p['status_period'], self.guard(self.publish_status), clock=steady)
+        if core.lockstep:
+            self.pace_timer = self.create_timer(
+                core.watchdog_period, self.guard(self.on_watchdog),
+                clock=steady)
         else:
-            self.rt_anchor = (time.monotonic(), self.sim.time_ns)
-            self.rt_command_ns = None       # sim time of the last command
-            self.said_timeout = False
-            self.loop.create_timer(
-                p['publish_period'] / p['realtime.real_time_factor'],
-                self.on_realtime_tick, clock=steady)
+            self.pace_timer = self.loop.create_timer(
+                core.tick_period, self.guard(self.on_tick), clock=steady)
+        watch(self, SIM_PARAMETERS, self.apply_parameter)
 
-        # messages built once and refilled (rclpy copies on publish)
-        self.js = JointState()
-        self.js.name = self.names
-        self.js_stamp = self.js.header.stamp
+        self.js = JointState()              # built once, refilled
+        self.js.name = core.names
         self.clock_msg = ClockMsg()
-        self.clock_period_ns = int(p['clock_period'] * 1e9)
-        self.marker_period_ns = int(p['marker_period'] * 1e9)
+        self.markers = None
         self.description_pub.publish(String(data=to_urdf(self.robot.spec)))
-        self.get_logger().info(
-            f'simulating {self.robot.pattern} ({p["mode"]}, physics step '
-            f'{p["physics_step"] * 1e3:g} ms, publish period '
-            f'{p["publish_period"] * 1e3:g} ms) from q = '
-            f'{np.round(self.sim.q, 4).tolist()}')
+        log.info(f'simulating {self.robot.pattern} ({p["mode"]}, physics step '
+                 f'{p["physics_step"] * 1e3:g} ms, publish period '
+                 f'{p["publish_period"] * 1e3:g} ms) from q = '
+                 f'{np.round(self.sim.q, 4).tolist()}')
         self.publish_state()
+
+    # -- faults and parameters ------------------------------------------------
+    def guard(self, callback):
+        """``callback`` with any unexpected error caught: the safe state
+        (:meth:`SimCore.fault`), an error logged, the node running on."""
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except Exception as exc:        # noqa: BLE001 (the node's net)
+                self.on_fault(callback.__name__, exc)
+        return guarded
+
+    def on_fault(self, where: str, exc: BaseException) -> None:
+        self.core.fault()
+        self.report_error('fault', f'{where}: unexpected '
+                          f'{type(exc).__name__}: {exc}; holding zero torque '
+                          f'and running on ({self.core.faults} so far)\n'
+                          + ''.join(traceback.format_exception(exc)[-3:]))
+
+    def apply_parameter(self, name, value):
+        now = time.monotonic()
+        if name == 'status_period':
+            self.status_timer.timer_period_ns = int(value * 1e9)
+        elif name == 'report_period':
+            self.warn.period = self.report_error.period = value
+        else:
+            why = self.core.set_parameter(name, value, now)
+            if why:
+                return why
+            if name == 'realtime.real_time_factor' and not self.core.lockstep:
+                self.pace_timer.timer_period_ns = int(
+                    self.core.tick_period * 1e9)
+            elif name == 'lockstep.resend_period' and self.core.lockstep:
+                self.pace_timer.timer_period_ns = int(
+                    self.core.watchdog_period * 1e9)
+        return None
 
     # -- publishing ---------------------------------------------------------
     def publish_state(self, t0: float = None) -> None:
@@ -268,34 +159,28 @@ class SimNode(Node):
         of lockstep: kept first and short), then markers. ``t0``: when the
         period's work began (thread CPU time), for the timing on /sim/status."""
         sim = self.sim
-        now_ns = sim.time_ns
-        stamp = self.js_stamp               # the message's own, refilled
-        stamp.sec, stamp.nanosec = divmod(now_ns, 1_000_000_000)
+        out = self.core.publication(time.monotonic())
         w = self.js_writer
         if w is not None:
             w.position[:] = sim.q
             w.velocity[:] = sim.dq
             w.effort[:] = sim.tau
-            self.js_pub.publish(w.pack(now_ns))
+            self.js_pub.publish(w.pack(out.time_ns))
         else:
             js = self.js
+            set_stamp(js.header.stamp, out.time_ns)
             js.position = sim.q.tolist()
             js.velocity = sim.dq.tolist()
             js.effort = sim.tau.tolist()
             self.js_pub.publish(js)
-        if now_ns >= self.next_clock_ns:
-            self.next_clock_ns = now_ns + self.clock_period_ns
-            self.clock_msg.clock = stamp
+        if out.clock:
+            set_stamp(self.clock_msg.clock, out.time_ns)
             self.clock_pub.publish(self.clock_msg)
         t1 = time.thread_time()
-        self.last_publish_wall = time.monotonic()
-        if self.marker_period_ns > 0 and now_ns >= self.next_marker_ns:
-            self.next_marker_ns = now_ns + self.marker_period_ns
-            self.publish_markers(stamp)
+        if out.markers:
+            self.publish_markers(out.time_ns)
         if t0 is not None:
-            self.timing[0] += 1
-            self.timing[1] += t1 - t0
-            self.timing[2] += time.thread_time() - t0
+            self.core.timed(t1 - t0, time.thread_time() - t0)
 
     def _build_markers(self) -> MarkerArray:
         """The marker array, built once; publish_markers moves its points."""
@@ -325,209 +210,145 @@ class SimNode(Node):
                                (0.1, 0.9, 0.3))
         return markers
 
-    def publish_markers(self, stamp) -> None:
+    def publish_markers(self, time_ns: int) -> None:
         """Links (line strip), joints (red actuated, blue passive), the COM
         and the controller's task target (deleted when none is recent)."""
         if self.markers is None:
             self.markers = self._build_markers()
-        pts = self.sim.chain_points().tolist()
-        for point, (x, y, z) in zip(self.m_links.points, pts):
+        for point, (x, y, z) in zip(self.m_links.points,
+                                    self.sim.chain_points().tolist()):
             point.x, point.y, point.z = x, y, z
-        x, y, z = self.sim.center_of_mass().tolist()
         pos = self.m_com.pose.position
-        pos.x, pos.y, pos.z = x, y, z
+        pos.x, pos.y, pos.z = self.sim.center_of_mass().tolist()
+        target = self.core.shown_target()
         t = self.m_target
-        if self.target is not None and \
-                self.sim.time_ns - self.target[0] <= 1_000_000_000:
-            t.action = Marker.ADD
-            t.pose.position = self.target[1]
-        else:
-            t.action = Marker.DELETE
+        t.action = Marker.DELETE if target is None else Marker.ADD
+        if target is not None:
+            t.pose.position = target
         for m in self.markers.markers:
-            m.header.stamp = stamp
+            set_stamp(m.header.stamp, time_ns)
         self.marker_pub.publish(self.markers)
 
     def publish_status(self) -> None:
-        now = time.monotonic()
-        sim = self.sim
+        f = self.core.status(time.monotonic())
         s = SimulatorStatus()
-        s.header.stamp = stamp_of(sim.time_ns)
+        s.header.stamp = stamp_of(f.time_ns)
         s.header.frame_id = self.frame_id
-        s.mode = (SimulatorStatus.MODE_LOCKSTEP if self.lockstep
+        s.mode = (SimulatorStatus.MODE_LOCKSTEP if f.lockstep
                   else SimulatorStatus.MODE_REALTIME)
-        s.steps = sim.steps
-        s.physics_step = sim.physics_step
-        s.publish_period = self.period_ns * 1e-9
-        waiting = self.lockstep and not self.diverged
-        s.waiting_for_command = waiting
-        s.waiting_time = now - self.waiting_since if waiting else 0.0
-        wall0, sim0 = self.status_wall
-        s.real_time_factor = ((sim.time_ns - sim0) * 1e-9 / (now - wall0)
-                              if now > wall0 else 0.0)
-        periods, step_s, cycle_s = self.timing
-        s.step_compute_time = step_s / periods if periods else 0.0
-        s.cycle_compute_time = cycle_s / periods if periods else 0.0
-        self.timing = [0, 0.0, 0.0]
-        self.status_wall = (now, sim.time_ns)
-        s.commands_accepted = self.accepted
-        s.commands_stale = self.stale
-        s.commands_refused = list(self.refused)
-        s.commands_clipped = self.clipped_count
-        s.last_refusal = self.last_refusal
-        s.joint_names = self.names
-        cmd = self.last_command
-        zeros = [0.0] * self.robot.n
-        s.effort_requested = cmd.requested.tolist() if cmd else zeros
-        s.clipped = cmd.clipped.tolist() if cmd else [False] * self.robot.n
-        s.effort = sim.tau.tolist()
+        for name in ('steps', 'physics_step', 'publish_period',
+                     'waiting_for_command', 'waiting_time', 'real_time_factor',
+                     'step_compute_time', 'cycle_compute_time',
+                     'commands_accepted', 'commands_stale', 'commands_refused',
+                     'commands_clipped', 'last_refusal', 'effort_requested',
+                     'effort', 'clipped', 'resets'):
+            setattr(s, name, getattr(f, name))
+        s.joint_names = self.core.names
         s.torque_limits = self.robot.torque_limits.tolist()
-        s.resets = self.resets
         self.status_pub.publish(s)
-        self.last_status_push = now
-
-    def push_status(self) -> None:
-        """Status at once after a refusal or clip (at most every 50 ms)."""
-        if time.monotonic() - self.last_status_push >= 0.05:
-            self.publish_status()
 
     # -- commands -----------------------------------------------------------
     def on_command_raw(self, raw: bytes) -> None:
         """A serialized effort command: the usual one (every actuated joint
-        in joint order) read here, anything else deserialized and checked
-        in full."""
+        in joint order) read at once, anything else parsed and checked in
+        full; bytes that are no JointState refused."""
         t0 = time.thread_time()
-        got = self.command_reader.read(raw)
-        if got is None:
-            self.on_command(deserialize_message(raw, JointState), t0)
-        else:
-            self.command(self.checker.actuated_names, got[3], got[0], t0)
+        if len(raw) <= self.max_command_bytes:
+            got = self.command_reader.read(raw)
+            if got is not None:
+                return self.command(self.core.checker.actuated_names, got[3],
+                                    got[0], t0)
+        try:
+            stamp_ns, _, names, _, _, effort = parse_joint_state(
+                raw, self.max_command_bytes)
+        except MalformedMessage as exc:
+            return self.refused(self.core.refuse(CommandError(
+                'length', f'not a sensor_msgs/JointState: {exc}'),
+                time.monotonic()))
+        self.command(names, effort, stamp_ns, t0)
 
-    def on_command(self, msg: JointState, t0: float = None) -> None:
+    def on_command(self, msg: JointState) -> None:
         self.command(msg.name, msg.effort, ns_of(msg.header.stamp),
-                     time.thread_time() if t0 is None else t0)
+                     time.thread_time())
 
     def command(self, names, efforts, stamp_ns: int, t0: float) -> None:
-        """Check an effort command and (lockstep) step with it."""
-        try:
-            cmd = self.checker.check(names, efforts)
-            if self.lockstep and stamp_ns > self.sim.time_ns:
-                raise CommandError('stamp', f'stamped {stamp_ns * 1e-9:.6f} s, '
-                                   f'later than the state at '
-                                   f'{self.sim.time:.6f} s it would answer')
-        except CommandError as exc:
-            self.refused[REFUSAL_KINDS.index(exc.kind)] += 1
-            self.last_refusal = f'{exc.kind}: {exc}'
-            self.warn(exc.kind, f'refused effort command ({exc.kind}): {exc}; '
-                      f'the torque stays as it was')
-            self.push_status()
+        d = self.core.on_command(names, efforts, stamp_ns, time.monotonic())
+        if d.outcome == 'refused':
+            return self.refused(d)
+        if d.outcome == 'stale':
             return
-        if self.lockstep and stamp_ns < self.sim.time_ns:
-            self.stale += 1             # an answer to an older state
-            return
-        self.accepted += 1
-        self.last_command = cmd
+        cmd = d.command
         if cmd.any_clipped:
-            self.clipped_count += 1
-            i = np.nonzero(cmd.clipped)[0]
             self.warn('clipped', 'clipped effort command to the torque '
                       'limits: ' + ', '.join(
-                          f'{self.names[j]} {cmd.requested[j]:.3f} -> '
-                          f'{cmd.tau[j]:.3f} N m' for j in i))
-            self.push_status()
-        if self.lockstep:
-            self.step(cmd.tau, t0)
-        else:
-            self.rt_command_ns = self.sim.time_ns
-            if self.said_timeout:
-                self.get_logger().info('effort commands are back')
-                self.said_timeout = False
+                          f'{self.core.names[j]} {cmd.requested[j]:.3f} -> '
+                          f'{cmd.tau[j]:.3f} N m'
+                          for j in np.nonzero(cmd.clipped)[0]))
+            if d.push_status:
+                self.publish_status()
+        if d.diverged:
+            self.said_diverged(d.diverged)
+        if d.stepped:
+            self.publish_state(t0)
+            self.core.stepped(time.monotonic())
+        if d.resumed:
+            self.get_logger().info('lockstep: commands are back, running'
+                                   if self.core.lockstep else
+                                   'effort commands are back')
 
-    def step(self, tau, t0: float) -> None:
-        """Lockstep: one publish period with ``tau`` held, then the state."""
-        if self.diverged:
-            return
-        try:
-            self.sim.advance(tau, self.period_steps)
-        except NonFiniteStateError as exc:
-            self.diverged = True
-            self.get_logger().error(f'{exc}: holding the last finite state; '
-                                    f'call ~/reset to go on')
-            return
-        self.publish_state(t0)
-        self.waiting_since = self.last_publish_wall
-        if self.said_waiting:
-            self.get_logger().info('lockstep: commands are back, running')
-            self.said_waiting = False
+    def refused(self, d) -> None:
+        kind = d.error.kind
+        self.warn(kind, f'refused effort command ({kind}): {d.error}; the '
+                  f'torque stays as it was')
+        if d.push_status:
+            self.publish_status()
 
-    def on_lockstep_watchdog(self) -> None:
-        now = time.monotonic()
-        if now - self.last_publish_wall >= self.params['lockstep.resend_period']:
+    def said_diverged(self, text: str) -> None:
+        self.get_logger().error(f'{text}: holding the last finite state; '
+                                f'call ~/reset to go on')
+
+    def on_watchdog(self) -> None:
+        w = self.core.on_watchdog(time.monotonic())
+        if w.resend:
             self.publish_state()        # same stamp: a late controller hears it
-            if not self.said_waiting and now - self.waiting_since > 2.0:
-                self.get_logger().info(
-                    f'lockstep: waiting for the effort command for t = '
-                    f'{self.sim.time:.3f} s (sim time stands still until a '
-                    f'controller answers /joint_states)')
-                self.said_waiting = True
+        if w.report_wait:
+            self.get_logger().info(
+                f'lockstep: waiting for the effort command for t = '
+                f'{self.sim.time:.3f} s (sim time stands still until a '
+                f'controller answers /joint_states)')
 
-    def on_realtime_tick(self) -> None:
+    def on_tick(self) -> None:
         t0 = time.thread_time()
-        if self.diverged:
-            return
-        rtf = self.params['realtime.real_time_factor']
-        wall0, sim0 = self.rt_anchor
-        target = sim0 + int((time.monotonic() - wall0) * rtf * 1e9)
-        periods = (target - self.sim.time_ns) // self.period_ns
-        if periods <= 0:
-            return
-        if periods > MAX_CATCH_UP:      # behind: overloaded or suspended
-            self.warn('behind', f'realtime: {periods * self.period_ns * 1e-9:.3f}'
-                      f' s behind the wall clock: the simulation runs slower '
-                      f'than real time (see real_time_factor on /sim/status)')
-            self.rt_anchor = (time.monotonic(), self.sim.time_ns)
-            periods = 1
-        timeout = self.params['realtime.command_timeout']
-        for _ in range(periods):
-            cmd = self.last_command
-            fresh = (cmd is not None and self.rt_command_ns is not None
-                     and self.sim.time_ns - self.rt_command_ns
-                     <= timeout * 1e9)
-            if cmd is not None and not fresh and not self.said_timeout:
-                self.get_logger().warning(
-                    f'no effort command for {timeout} s of sim time: applying '
-                    f'zero torque until one arrives')
-                self.said_timeout = True
-            tau = cmd.tau if fresh else np.zeros(self.robot.n)
-            try:
-                self.sim.advance(tau, self.period_steps)
-            except NonFiniteStateError as exc:
-                self.diverged = True
-                self.get_logger().error(f'{exc}: holding the last finite '
-                                        f'state; call ~/reset to go on')
-                return
-        self.publish_state(t0)
+        t = self.core.on_tick(time.monotonic())
+        if t.behind:
+            self.warn('behind', f'realtime: {t.behind:.3f} s behind the wall '
+                      f'clock: the simulation runs slower than real time '
+                      f'(see real_time_factor on /sim/status)')
+        if t.timed_out:
+            self.get_logger().warning(
+                f'no effort command for {self.core.config.command_timeout} s '
+                f'of sim time: applying zero torque until one arrives')
+        if t.diverged:
+            self.said_diverged(t.diverged)
+        if t.periods:
+            self.publish_state(t0)
 
     def on_target(self, msg: PointStamped) -> None:
-        self.target = (ns_of(msg.header.stamp), msg.point)
+        self.core.on_target(ns_of(msg.header.stamp), msg.point)
 
-    # -- reset ----------------------------------------------------------------
     def on_reset(self, req, resp):
-        q = list(req.position) or self.initial[0]
-        dq = list(req.velocity) or self.initial[1]
         try:
-            self.sim.reset(q, dq, skip_steps=self.period_steps)
+            self.core.reset(req.position, req.velocity, time.monotonic())
         except ValueError as exc:
             resp.success = False
-            resp.message = (f'refused: {exc} ({self.robot.pattern} has '
-                            f'{self.robot.n} joints; empty = initial state)')
+            resp.message = f'refused: {exc}'
             self.get_logger().warning(f'reset {resp.message}')
             return resp
-        self.diverged = False
-        self.resets += 1
-        self.last_command = None
-        if not self.lockstep:
-            self.rt_command_ns = None
-            self.rt_anchor = (time.monotonic(), self.sim.time_ns)
+        except Exception as exc:            # noqa: BLE001 (the node's net)
+            self.on_fault('on_reset', exc)
+            resp.success = False
+            resp.message = f'internal error: {type(exc).__name__}: {exc}'
+            return resp
         resp.success = True
         resp.stamp = stamp_of(self.sim.time_ns)
         resp.message = (f'reset to q = {np.round(self.sim.q, 4).tolist()}, '
@@ -535,8 +356,24 @@ class SimNode(Node):
                         f'{self.sim.time:.3f} s')
         self.get_logger().info(resp.message)
         self.publish_state()
-        self.waiting_since = self.last_publish_wall
+        self.core.stepped(time.monotonic())
         return resp
+
+    # -- spinning -------------------------------------------------------------
+    def spin(self) -> None:
+        """Spin the loop and the rest until shutdown; an unexpected error
+        that escapes rclpy's own take or executor is a fault, and spinning
+        goes on."""
+        while True:
+            try:
+                spin_loop_and_rest(self.loop, self)
+                return
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:        # noqa: BLE001 (the node's net)
+                if not rclpy.ok(context=self.context):
+                    raise
+                self.on_fault('spin', exc)
 
 
 def _close(node):
@@ -545,8 +382,7 @@ def _close(node):
 
 
 def main(args=None):
-    run_node('sim', SimNode, lambda node: spin_loop_and_rest(node.loop, node),
-             _close, args)
+    run_node('sim', SimNode, SimNode.spin, _close, args)
 
 
 if __name__ == '__main__':
