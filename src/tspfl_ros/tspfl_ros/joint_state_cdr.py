@@ -246,6 +246,8 @@ def parse_joint_state(raw, max_bytes: int = 1 << 16):
         data = bytes(view[o:o + k])
         if data[-1] != 0:
             raise MalformedMessage(f'{what}: not NUL-terminated')
+        if 0 in data[:-1]:
+            raise MalformedMessage(f'{what}: a NUL inside the string')
         try:
             return data[:-1].decode('utf-8'), o + k
         except UnicodeDecodeError:
