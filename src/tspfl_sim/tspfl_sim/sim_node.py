@@ -87,7 +87,7 @@ class SimNode(Node):
             self, p['serialized_io'],
             JointStateReader(act, effort=len(act)),
             JointStateWriter(core.names, n, n, n))
-        self.loop = loop_node('sim_loop')
+        self.loop = loop_node('sim_loop', context=self.context)
         subscribe_loop(self.loop, JointState, 'effort_command', qos.RELIABLE,
                        self.command_reader, self.guard(self.on_command_raw),
                        self.guard(self.on_command))
