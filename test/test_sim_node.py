@@ -108,10 +108,7 @@ def test_lockstep_refuses_each_malformed_command_and_keeps_publishing(launch, pr
     assert list(status[-1].clipped) == [False, True, True, False, False]
     assert list(status[-1].effort_requested) == [0.0, 5.0, -7.0, 1.0, 0.5]
     assert status[-1].mode == S.MODE_LOCKSTEP and status[-1].waiting_for_command
-    log = sim.output()
-    for kind in kinds:
-        assert f'refused effort command ({kind})' in log, log
-    assert 'clipped effort command to the torque limits' in log
+    assert list(status[-1].commands_refused) == expected
     assert sim.is_running(), sim.describe()
     assert sim.stop() == 0, sim.describe()
 
@@ -120,6 +117,7 @@ def test_realtime_reset_description_and_markers(launch, probe):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+    from tspfl_msgs.msg import SimulatorStatus
     from tspfl_msgs.srv import ResetSimulation
     from visualization_msgs.msg import MarkerArray
     js = probe.record('/joint_states', JointState)   # (the reset state comes once)
@@ -155,9 +153,23 @@ def test_realtime_reset_description_and_markers(launch, probe):
     # the pendulum now swings (realtime, zero torque)
     probe.wait_for(lambda: ns(js[-1].header.stamp) > at + 100_000_000, 20, 'time')
     assert js[-1].position[0] < 0.4
+    status = probe.record('/sim/status', SimulatorStatus)
+    probe.wait_for(lambda: status, 20, '/sim/status')
+    resets = status[-1].resets
+    assert resets == 1
+    mark = js.received
     bad = probe.call(ResetSimulation, '/sim/reset',
                      ResetSimulation.Request(position=[0.1, 0.2, 0.3]))
-    assert not bad.success and '5' in bad.message
+    assert not bad.success and 'PAAAA has 5 joints' in bad.message
+    # refused: the state swings on from where it was, the count unchanged
+    probe.wait_for(lambda: js.received > mark + 20, 20, 'more states')
+    after = js.since(mark - 1)
+    stamps = [ns(m.header.stamp) for m in after]
+    assert stamps == sorted(stamps) and stamps[0] > at
+    q1 = [m.position[0] for m in after]
+    assert max(abs(b - a) for a, b in zip(q1, q1[1:])) < 0.05  # no jump
+    probe.wait_for(lambda: status.received > 2, 20, 'a later /sim/status')
+    assert status[-1].resets == resets
     assert sim.is_running(), sim.describe()
     assert sim.stop() == 0, sim.describe()
 

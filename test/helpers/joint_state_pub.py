@@ -6,8 +6,9 @@
 Waits (at most --wait-timeout s) until --wait-subscribers subscriptions are
 matched, prints 'MATCHED', then publishes --count messages paced by the wall
 clock at --rate Hz (absolute deadlines, so a late message does not shift the
-rest), message k stamped k / rate s with positions k * 1e-3 rad, and prints
-'PUBLISHED <count> <wall s>'. With --hold it keeps running (publishing
+rest), message k stamped k / rate s with positions k * 1e-3 rad, waits until
+every matched reader acknowledged them all, and prints 'PUBLISHED <count>
+<wall s>' (the publishing time). With --hold it keeps running (publishing
 nothing) until SIGINT, so late subscribers still see the publisher; else it
 exits. Also publishes std_msgs/String on /robot_description (transient-local)
 with --urdf FILE.
@@ -19,6 +20,7 @@ import time
 
 import _common  # noqa: F401  (sys.path)
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,7 +61,8 @@ def main():
                 print(f'TIMEOUT waiting for {args.wait_subscribers} subscribers', flush=True)
                 return 3
             time.sleep(0.01)
-        time.sleep(0.3)          # let the match settle on both sides
+        # (a reader that has not yet matched this writer back gets every
+        # message by reliable repair: the writer keeps the whole run)
         print('MATCHED', flush=True)
         msg = JointState()
         msg.name = [f'joint{i + 1}' for i in range(args.joints)]
@@ -76,7 +79,12 @@ def main():
             msg.velocity = [1.0] * args.joints
             msg.effort = [0.5 * (i % 2) for i in range(args.joints)]
             pub.publish(msg)
-        print(f'PUBLISHED {args.count} {time.monotonic() - t0:.3f}', flush=True)
+        wall = time.monotonic() - t0
+        # delivered: every matched reader acknowledged every message
+        if not pub.wait_for_all_acked(Duration(seconds=args.wait_timeout)):
+            print(f'TIMEOUT waiting for the readers to acknowledge', flush=True)
+            return 3
+        print(f'PUBLISHED {args.count} {wall:.3f}', flush=True)
         if args.hold:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
