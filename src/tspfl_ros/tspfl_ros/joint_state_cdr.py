@@ -194,8 +194,39 @@ class MalformedMessage(ValueError):
     what is wrong and where."""
 
 
-#: the encapsulation headers read by :func:`parse_joint_state`
-_ENDIAN = {b'\x00\x00': '>', b'\x00\x01': '<'}      # CDR_BE, CDR_LE
+#: encapsulation header -> (uint32, stamp, float64 dtype) of that byte order
+_ENDIAN = {b'\x00\x00': (struct.Struct('>I'), struct.Struct('>iI'), '>f8'),
+           b'\x00\x01': (_U32, _STAMP, '<f8')}           # CDR_BE, CDR_LE
+
+
+def _count(raw, size, u32, o, what, item):
+    """(count, offset after it) of a sequence or string of ``item``-byte
+    elements at ``o`` (aligned to 4), refused when it cannot fit."""
+    o += -(o - 4) % 4
+    if o + 4 > size:
+        raise MalformedMessage(f'{what}: ends at byte {o} of {size}')
+    (k,) = u32.unpack_from(raw, o)
+    o += 4
+    if k * item > size - o:
+        raise MalformedMessage(f'{what}: count {k} does not fit in the '
+                               f'{size - o} bytes left')
+    return k, o
+
+
+def _string(raw, size, u32, o, what):
+    k, o = _count(raw, size, u32, o, what, 1)
+    if k == 0:
+        raise MalformedMessage(f'{what}: length 0 (no terminating NUL)')
+    end = o + k - 1
+    if raw[end] != 0:
+        raise MalformedMessage(f'{what}: not NUL-terminated')
+    data = bytes(raw[o:end])
+    if 0 in data:
+        raise MalformedMessage(f'{what}: a NUL inside the string')
+    try:
+        return data.decode('utf-8'), end + 1
+    except UnicodeDecodeError:
+        raise MalformedMessage(f'{what}: not UTF-8') from None
 
 
 def parse_joint_state(raw, max_bytes: int = 1 << 16):
@@ -206,72 +237,38 @@ def parse_joint_state(raw, max_bytes: int = 1 << 16):
     Untrusted bytes: nothing is allocated before its size is checked
     against what is left of the buffer (a string or sequence count beyond
     the end is refused, not attempted), and buffers longer than
-    ``max_bytes`` are refused unread. Strings must be NUL-terminated UTF-8;
-    little- and big-endian CDR are read; bytes after the last field are
-    accepted (rclpy may append some).
+    ``max_bytes`` are refused unread. Strings must be NUL-terminated UTF-8
+    without a NUL inside; little- and big-endian CDR are read; bytes after
+    the last field are accepted (rclpy may append some).
     """
     size = len(raw)
     if size > max_bytes:
         raise MalformedMessage(f'{size} bytes, more than the {max_bytes} '
                                f'allowed')
-    if size < 4:
-        raise MalformedMessage(f'{size} bytes: shorter than the CDR '
-                               f'encapsulation header')
-    view = memoryview(raw)
-    endian = _ENDIAN.get(bytes(view[:2]))
-    if endian is None:
-        raise MalformedMessage(f'encapsulation {bytes(view[:2]).hex()}: not '
-                               f'plain CDR (00 00 or 00 01)')
-    u32 = struct.Struct(endian + 'I')
-    o = 4
-
-    def align(o, n):
-        return o + (-(o - 4) % n)
-
-    def count(o, what, item):
-        o = align(o, 4)
-        if o + 4 > size:
-            raise MalformedMessage(f'{what}: ends at byte {o} of {size}')
-        (k,) = u32.unpack_from(view, o)
-        o += 4
-        if k * item > size - o:
-            raise MalformedMessage(f'{what}: count {k} does not fit in the '
-                                   f'{size - o} bytes left')
-        return k, o
-
-    def string(o, what):
-        k, o = count(o, what, 1)
-        if k == 0:
-            raise MalformedMessage(f'{what}: length 0 (no terminating NUL)')
-        data = bytes(view[o:o + k])
-        if data[-1] != 0:
-            raise MalformedMessage(f'{what}: not NUL-terminated')
-        if 0 in data[:-1]:
-            raise MalformedMessage(f'{what}: a NUL inside the string')
-        try:
-            return data[:-1].decode('utf-8'), o + k
-        except UnicodeDecodeError:
-            raise MalformedMessage(f'{what}: not UTF-8') from None
-
     if size < 12:
-        raise MalformedMessage(f'{size} bytes: the header stamp ends at 12')
-    sec, nanosec = struct.unpack_from(endian + 'iI', view, 4)
-    o = 12
-    frame_id, o = string(o, 'header.frame_id')
-    k, o = count(o, 'name', 5)        # (each string at least 5 bytes)
+        raise MalformedMessage(f'{size} bytes: shorter than the CDR '
+                               f'encapsulation header and the header stamp')
+    codec = _ENDIAN.get(bytes(raw[:2]))
+    if codec is None:
+        raise MalformedMessage(f'encapsulation {bytes(raw[:2]).hex()}: not '
+                               f'plain CDR (00 00 or 00 01)')
+    u32, stamp, f8 = codec
+    sec, nanosec = stamp.unpack_from(raw, 4)
+    frame_id, o = _string(raw, size, u32, 12, 'header.frame_id')
+    k, o = _count(raw, size, u32, o, 'name', 5)   # (a string: 5 bytes or more)
     names = []
     for i in range(k):
-        name, o = string(o, f'name[{i}]')
+        name, o = _string(raw, size, u32, o, f'name[{i}]')
         names.append(name)
     arrays = []
     for what in ('position', 'velocity', 'effort'):
-        k, o = count(o, what, 8)
+        k, o = _count(raw, size, u32, o, what, 8)
         if k:
-            o = align(o, 8)
+            o += -(o - 4) % 8
             if o + 8 * k > size:
                 raise MalformedMessage(f'{what}: {k} values do not fit in '
                                        f'the {size - o} bytes left')
-            arrays.append(np.frombuffer(view, dtype=endian + 'f8', count=k,
+            arrays.append(np.frombuffer(raw, dtype=f8, count=k,
                                         offset=o).astype(float))
             o += 8 * k
         else:
