@@ -16,7 +16,12 @@ at ``--flood-rate`` per second (a window starts once the simulator counts
 them). Prints per window the /joint_states messages per second, the sim
 seconds per wall second, the refusals the simulator counted (/sim/status)
 in the window and per second ("flood"), and the payloads the flooder sent
-in all; then the flooded rate as a share of the quiet one. First, the CPU
+in all; then, per mode, the median sim time per wall second flooded as a
+share of the median quiet one (every publish period is one /joint_states
+in lockstep; in realtime a late tick sends one for the periods it
+integrated, so the messages counted here undercount the periods when the
+machine is loaded, and this process's own count is limited by its
+executor). First, the CPU
 time per payload of the refusal path in this process (no DDS).
 """
 
@@ -290,13 +295,14 @@ def main():
         print(f'{mode:9} {flood:>8} {sent:>7} {rate:9.1f} {rtf:8.3f} '
               f'{refused:>8}')
     for mode in ('realtime', 'lockstep'):
-        quiet = [r[3] for r in rows if r[0] == mode and r[1] == 'none']
-        loud = [r[3] for r in rows if r[0] == mode and r[1] not in
+        quiet = [r[4] for r in rows if r[0] == mode and r[1] == 'none']
+        loud = [r[4] for r in rows if r[0] == mode and r[1] not in
                 ('none', 'exit')]
         if quiet and loud:
-            print(f'{mode}: flooded rate {statistics.mean(loud):.1f}/s = '
-                  f'{100 * statistics.mean(loud) / statistics.mean(quiet):.1f}'
-                  f' % of the quiet {statistics.mean(quiet):.1f}/s')
+            q, f = statistics.median(quiet), statistics.median(loud)
+            print(f'{mode}: sim s per wall s, median flooded {f:.3f} = '
+                  f'{100 * f / q:.1f} % of the median quiet {q:.3f} '
+                  f'({f / 0.002:.0f} and {q / 0.002:.0f} publish periods/s)')
 
 
 if __name__ == '__main__':
