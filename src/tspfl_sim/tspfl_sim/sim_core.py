@@ -24,7 +24,7 @@ integrated per tick; further behind, the pacing restarts from the present
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
 import numpy as np

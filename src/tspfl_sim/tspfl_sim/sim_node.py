@@ -30,16 +30,16 @@ import traceback
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import Point, PointStamped
+from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, String
+from std_msgs.msg import String
 from tspfl_msgs.msg import SimulatorStatus
 from tspfl_msgs.srv import ResetSimulation
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from tspfl_core.model import Robot, to_urdf
 from tspfl_core.simulator import CommandError
@@ -53,6 +53,7 @@ from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
 from tspfl_ros.stamps import ns_of, set_stamp, stamp_of
 from tspfl_ros.throttle import ThrottledLog
 from tspfl_sim.sim_core import SimConfig, SimCore
+from tspfl_sim.sim_messages import Markers, status_message
 from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
@@ -182,70 +183,17 @@ class SimNode(Node):
         if t0 is not None:
             self.core.timed(t1 - t0, time.thread_time() - t0)
 
-    def _build_markers(self) -> MarkerArray:
-        """The marker array, built once; publish_markers moves its points."""
-        markers = MarkerArray()
-
-        def marker(ns, kind, scale, color):
-            m = Marker()
-            m.header.frame_id = self.frame_id
-            m.ns, m.id, m.type, m.action = ns, 0, kind, Marker.ADD
-            m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = scale
-            m.color = ColorRGBA(r=color[0], g=color[1], b=color[2], a=1.0)
-            markers.markers.append(m)
-            return m
-        n = self.robot.n
-        self.m_links = marker('links', Marker.LINE_STRIP, 0.02, (0.8, 0.8, 0.8))
-        self.m_links.points = [Point() for _ in range(n + 1)]
-        self.m_joints = marker('joints', Marker.SPHERE_LIST, 0.035,
-                               (1.0, 1.0, 1.0))
-        self.m_joints.points = self.m_links.points[:-1]
-        self.m_joints.colors = [ColorRGBA(r=1.0, g=0.3, b=0.2, a=1.0)
-                                if c == 'A' else
-                                ColorRGBA(r=0.2, g=0.5, b=1.0, a=1.0)
-                                for c in self.robot.pattern]
-        self.m_com = marker('com', Marker.SPHERE, 0.05, (1.0, 0.85, 0.0))
-        self.m_target = marker('task_target', Marker.SPHERE, 0.05,
-                               (0.1, 0.9, 0.3))
-        return markers
-
     def publish_markers(self, time_ns: int) -> None:
-        """Links (line strip), joints (red actuated, blue passive), the COM
-        and the controller's task target (deleted when none is recent)."""
         if self.markers is None:
-            self.markers = self._build_markers()
-        for point, (x, y, z) in zip(self.m_links.points,
-                                    self.sim.chain_points().tolist()):
-            point.x, point.y, point.z = x, y, z
-        pos = self.m_com.pose.position
-        pos.x, pos.y, pos.z = self.sim.center_of_mass().tolist()
-        target = self.core.shown_target()
-        t = self.m_target
-        t.action = Marker.DELETE if target is None else Marker.ADD
-        if target is not None:
-            t.pose.position = target
-        for m in self.markers.markers:
-            set_stamp(m.header.stamp, time_ns)
-        self.marker_pub.publish(self.markers)
+            self.markers = Markers(self.robot.pattern, self.frame_id)
+        self.marker_pub.publish(self.markers.update(
+            time_ns, self.sim.chain_points().tolist(),
+            self.sim.center_of_mass().tolist(), self.core.shown_target()))
 
     def publish_status(self) -> None:
-        f = self.core.status(time.monotonic())
-        s = SimulatorStatus()
-        s.header.stamp = stamp_of(f.time_ns)
-        s.header.frame_id = self.frame_id
-        s.mode = (SimulatorStatus.MODE_LOCKSTEP if f.lockstep
-                  else SimulatorStatus.MODE_REALTIME)
-        for name in ('steps', 'physics_step', 'publish_period',
-                     'waiting_for_command', 'waiting_time', 'real_time_factor',
-                     'step_compute_time', 'cycle_compute_time',
-                     'commands_accepted', 'commands_stale', 'commands_refused',
-                     'commands_clipped', 'last_refusal', 'effort_requested',
-                     'effort', 'clipped', 'resets'):
-            setattr(s, name, getattr(f, name))
-        s.joint_names = self.core.names
-        s.torque_limits = self.robot.torque_limits.tolist()
-        self.status_pub.publish(s)
+        self.status_pub.publish(status_message(
+            self.core.status(time.monotonic()), self.frame_id,
+            self.core.names, self.robot.torque_limits.tolist()))
 
     # -- commands -----------------------------------------------------------
     def on_command_raw(self, raw: bytes) -> None:
