@@ -15,13 +15,16 @@ payloads (the nasty list of test/sim_payloads.py and seeded random bytes)
 at ``--flood-rate`` per second (a window starts once the simulator counts
 them). Prints per window the /joint_states messages per second, the sim
 seconds per wall second, the refusals the simulator counted (/sim/status)
-in the window and per second ("flood"), and the payloads the flooder sent
-in all; then, per mode, the median sim time per wall second flooded as a
+in the window and per second ("flood"), the payloads the flooder sent
+in all, and sim_node's CPU time (all threads, /proc) per wall second and
+per sim second; then, per mode, the median sim time per wall second flooded as a
 share of the median quiet one (every publish period is one /joint_states
 in lockstep; in realtime a late tick sends one for the periods it
 integrated, so the messages counted here undercount the periods when the
 machine is loaded, and this process's own count is limited by its
-executor). First, the CPU
+executor); and sim_node's CPU per refused payload beyond what its sim
+time costs in the quiet windows (what a flood costs the simulator itself,
+whatever the load of the machine). First, the CPU
 time per payload of the refusal path in this process (no DDS).
 """
 
@@ -141,18 +144,27 @@ class Meter:
     def refused(self) -> int:
         return sum(self.status.commands_refused) if self.status else 0
 
-    def window(self, seconds: float):
+    def window(self, seconds: float, pid: int):
         c0, s0, r0, t0 = self.count, self.last_ns, self.refused(), \
             time.monotonic()
+        cpu0 = cpu_seconds(pid)
         self.spin(seconds)
         wall = time.monotonic() - t0
+        cpu = cpu_seconds(pid) - cpu0
+        sim_s = (self.last_ns - s0) * 1e-9
         self.spin(0.3)                      # the status of the window's end
-        return ((self.count - c0) / wall, (self.last_ns - s0) * 1e-9 / wall,
-                self.refused() - r0, wall)
+        return ((self.count - c0) / wall, sim_s / wall,
+                self.refused() - r0, wall, cpu, sim_s)
 
     def close(self):
         self.node.destroy_node()
         rclpy_shutdown(self.ctx)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of process ``pid``, all threads (s)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def rclpy_shutdown(ctx):
@@ -252,8 +264,9 @@ def main():
                     time.monotonic() < deadline:
                 meter.spin(0.1)
             for _ in range(args.rounds):
-                rate, rtf, refused, _ = meter.window(args.window)
-                rows.append((mode, 'none', 0, rate, rtf, refused))
+                rate, rtf, refused, _, cpu, sim_s = meter.window(
+                    args.window, sim.pid)
+                rows.append((mode, 'none', 0, rate, rtf, refused, cpu, sim_s))
                 flood_log = open(logs / f'flood_{mode}.log', 'a')
                 flood = start(me + ['--role', 'flood', '--flood-rate',
                                     str(args.flood_rate)], env, flood_log)
@@ -261,14 +274,14 @@ def main():
                 r0, deadline = meter.refused(), time.monotonic() + 60
                 while meter.refused() == r0 and time.monotonic() < deadline:
                     meter.spin(0.1)
-                sent0 = meter.refused()
-                rate, rtf, refused, wall = meter.window(args.window)
+                rate, rtf, refused, wall, cpu, sim_s = meter.window(
+                    args.window, sim.pid)
                 stop(flood)
                 flood_log.close()
                 sent = int((logs / f'flood_{mode}.log').read_text()
                            .split('SENT ')[-1].split()[0])
                 rows.append((mode, f'{refused / wall:.0f}/s', sent, rate, rtf,
-                             refused))
+                             refused, cpu, sim_s))
                 meter.spin(1.0)
             alive = sim.poll() is None
             if helper:
@@ -276,7 +289,7 @@ def main():
             code = stop(sim)
             log.close()
             rows.append((mode, 'exit', code if alive else f'died {code}',
-                         None, None, None))
+                         None, None, None, None, None))
             meter.count, meter.last_ns, meter.status = 0, 0, None
     finally:
         meter.close()
@@ -287,13 +300,15 @@ def main():
     print(f'sim_node /joint_states under a flood of malformed /effort_command '
           f'({args.robot}, windows of {args.window:g} s)')
     print(f'{"mode":9} {"flood":>8} {"sent":>7} {"states/s":>9} '
-          f'{"sim s/s":>8} {"refused":>8}')
-    for mode, flood, sent, rate, rtf, refused in rows:
+          f'{"sim s/s":>8} {"refused":>8} {"CPU s/s":>8} {"CPU/sim s":>9}')
+    for mode, flood, sent, rate, rtf, refused, cpu, sim_s in rows:
         if rate is None:
             print(f'{mode:9} sim_node exit status {sent}')
             continue
+        wall = sim_s / rtf if rtf else args.window
         print(f'{mode:9} {flood:>8} {sent:>7} {rate:9.1f} {rtf:8.3f} '
-              f'{refused:>8}')
+              f'{refused:>8} {cpu / wall:8.3f} '
+              f'{cpu / sim_s if sim_s else 0:9.3f}')
     for mode in ('realtime', 'lockstep'):
         quiet = [r[4] for r in rows if r[0] == mode and r[1] == 'none']
         loud = [r[4] for r in rows if r[0] == mode and r[1] not in
@@ -303,6 +318,17 @@ def main():
             print(f'{mode}: sim s per wall s, median flooded {f:.3f} = '
                   f'{100 * f / q:.1f} % of the median quiet {q:.3f} '
                   f'({f / 0.002:.0f} and {q / 0.002:.0f} publish periods/s)')
+            # the simulator's CPU beyond what its sim time costs quiet, per
+            # refused payload
+            per_sim_s = statistics.median(
+                r[6] / r[7] for r in rows if r[0] == mode and r[1] == 'none'
+                and r[7])
+            extra = [(r[6] - per_sim_s * r[7]) / r[5] for r in rows
+                     if r[0] == mode and r[1] not in ('none', 'exit')
+                     and r[5]]
+            print(f'{mode}: sim_node CPU (all threads) per refused payload, '
+                  f'beyond the quiet CPU per sim s: median '
+                  f'{statistics.median(extra) * 1e6:.0f} us')
 
 
 if __name__ == '__main__':
