@@ -1,6 +1,7 @@
 """The simulator's logic without ROS: state, stepping, effort-command checks.
 
-The simulator node (``sim_node.py``) only wires this to topics and timers.
+The simulator node's rules (``tspfl_sim/sim_core.py``) drive this plant; the
+node (``sim_node.py``) wires them to topics and timers.
 
 Time is counted in whole physics steps, so sim time is exact (an integer
 number of nanoseconds) and every published stamp is unique: the state after
