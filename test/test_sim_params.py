@@ -105,7 +105,12 @@ def test_an_unexpected_error_in_a_callback_is_a_fault_not_an_exit(node_of):
         raise RuntimeError('a bug')
     assert node.guard(broken)() is None
     assert node.core.faults == 1 and node.core.last_command is None
-    node.guard(node.on_tick)()          # the node goes on
+    # the node goes on: its warnings after the error report log (no second
+    # fault), and a refusal is counted
+    node.guard(node.on_command_raw)(b'\x00')
+    node.guard(node.on_tick)()
+    assert node.core.faults == 1
+    assert node.core.refused[0] == 1
 
 
 def test_param_set_over_dds(launch):

@@ -1,4 +1,4 @@
-"""The simulator's logic without ROS: state, stepping, effort-command checks.
+"""The simulator's plant without ROS: state, stepping, effort-command checks.
 
 The simulator node's rules (``tspfl_sim/sim_core.py``) drive this plant; the
 node (``sim_node.py``) wires them to topics and timers.

@@ -71,8 +71,12 @@ class SimNode(Node):
         self.frame_id = p['frame_id']
         self.max_command_bytes = p['max_command_bytes']
         log = self.get_logger()
-        self.warn = ThrottledLog(log.warning, p['report_period'])
-        self.report_error = ThrottledLog(log.error, p['report_period'])
+        # (each severity from a call site of its own: rclpy refuses a second
+        # severity from the line that logged the first)
+        self.warn = ThrottledLog(lambda text: log.warning(text),
+                                 p['report_period'])
+        self.report_error = ThrottledLog(lambda text: log.error(text),
+                                         p['report_period'])
 
         self.js_pub = self.create_publisher(JointState, 'joint_states',
                                             qos.JOINT_STATES)
