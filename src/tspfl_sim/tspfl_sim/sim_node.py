@@ -57,6 +57,8 @@ from tspfl_sim.sim_messages import Markers, status_message
 from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
+#: /effort_command reader queue (messages)
+COMMAND_DEPTH = 100
 
 
 class SimNode(Node):
@@ -93,7 +95,10 @@ class SimNode(Node):
             JointStateReader(act, effort=len(act)),
             JointStateWriter(core.names, n, n, n))
         self.loop = loop_node('sim_loop', context=self.context)
-        subscribe_loop(self.loop, JointState, 'effort_command', qos.RELIABLE,
+        # the newest COMMAND_DEPTH commands kept: a flood of malformed ones
+        # seldom pushes a good one out before it is taken
+        subscribe_loop(self.loop, JointState, 'effort_command',
+                       qos.reliable(COMMAND_DEPTH),
                        self.command_reader, self.guard(self.on_command_raw),
                        self.guard(self.on_command))
         self.create_subscription(PointStamped, 'task_target',
