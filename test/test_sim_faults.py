@@ -145,3 +145,21 @@ def test_plain_messages_survive_what_rclpy_cannot_deserialize(launch, probe):
     before = js.received
     probe.wait_for(lambda: js.received > before, 10, 'more /joint_states')
     assert sim.stop() == 0, sim.describe()
+
+
+def test_lockstep_steps_through_interleaved_malformed_payloads(launch, probe):
+    """Ten malformed payloads before each good command: every good one
+    steps, every bad one is counted."""
+    sim, js, status, pub = start(launch, probe)
+    bad = [raw for _, raw in nasty()][:10]
+    for k in range(20):
+        for raw in bad:
+            pub.publish(raw)
+        pub.publish(good(k * 2_000_000))
+        probe.wait_for(lambda: ns(js[-1].header.stamp) == (k + 1) * 2_000_000,
+                       20, f'the state at {2 * (k + 1)} ms',
+                       on_timeout=sim.describe)
+    probe.wait_for(lambda: refused_length(status) == 200, 20, '200 refusals',
+                   on_timeout=lambda: f'{status[-1]}\n{sim.describe()}')
+    assert status[-1].commands_accepted == 20
+    assert sim.is_running() and sim.stop() == 0, sim.describe()
