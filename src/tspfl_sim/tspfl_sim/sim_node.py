@@ -57,8 +57,6 @@ from tspfl_sim.sim_messages import Markers, status_message
 from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
-#: /effort_command reader queue (messages)
-COMMAND_DEPTH = 100
 
 
 class SimNode(Node):
@@ -95,10 +93,7 @@ class SimNode(Node):
             JointStateReader(act, effort=len(act)),
             JointStateWriter(core.names, n, n, n))
         self.loop = loop_node('sim_loop', context=self.context)
-        # the newest COMMAND_DEPTH commands kept: a flood of malformed ones
-        # seldom pushes a good one out before it is taken
-        subscribe_loop(self.loop, JointState, 'effort_command',
-                       qos.reliable(COMMAND_DEPTH),
+        subscribe_loop(self.loop, JointState, 'effort_command', qos.RELIABLE,
                        self.command_reader, self.guard(self.on_command_raw),
                        self.guard(self.on_command))
         self.create_subscription(PointStamped, 'task_target',
