@@ -3,6 +3,11 @@
 Refusals of outside input (a malformed command, plan or message) are
 counted and logged at most once per key every ``period`` s, each line
 saying how many like it were swallowed since the last one.
+
+rclpy's loggers fix the severity of each call site (file and line): one
+``ThrottledLog`` per severity, each given a ``log`` written on a line of
+its own in the caller (``lambda text: logger.warning(text)``), keeps a
+warning and an error from sharing the line here.
 """
 
 from __future__ import annotations
