@@ -187,3 +187,55 @@ class JointStateReader:
         return (got is not None and got[0] == 1_234_567_890_123_456_789
                 and all(g.tobytes() == v.tobytes()
                         for g, v in zip(got[1:], values)))
+
+
+#: the largest serialized JointState :func:`joint_state_problem` passes
+MAX_JOINT_STATE_BYTES = 1 << 20
+
+
+def joint_state_problem(raw: bytes,
+                        limit: int = MAX_JOINT_STATE_BYTES) -> Optional[str]:
+    """Why ``raw`` is not a little-endian CDR sensor_msgs/JointState (None
+    if it is one): every string and sequence count is checked against the
+    bytes that are left before anything of that size is read, so a
+    truncated message or a count of 4 G is refused without allocating it
+    (rclpy's deserializer would try)."""
+    size = len(raw)
+    if size > limit:
+        return f'{size} bytes, more than the {limit} a joint state may have'
+    if size < 4 or raw[:2] != b'\x00\x01':
+        return (f'not CDR little endian (encapsulation '
+                f'{bytes(raw[:4]).hex() or "missing"})')
+
+    def count(o: int, what: str, item: int) -> Tuple[int, int]:
+        o += -(o - 4) % 4
+        if o + 4 > size:
+            raise _Bad(f'truncated at {what} ({size} bytes)')
+        (k,) = _U32.unpack_from(raw, o)
+        if k * item > size - o - 4:
+            raise _Bad(f'{what}: a count of {k} in {size} bytes')
+        return o + 4, k
+
+    try:
+        if size < 12:
+            raise _Bad(f'truncated in the header ({size} bytes)')
+        o, k = count(12, 'header.frame_id', 1)
+        o += k
+        o, names = count(o, 'name', 5)
+        for i in range(names):
+            o, k = count(o, f'name[{i}]', 1)
+            o += k
+        for field in ('position', 'velocity', 'effort'):
+            o, k = count(o, field, 8)
+            if k:
+                o = _pad(o, 8)
+                if o + 8 * k > size:
+                    raise _Bad(f'{field}: truncated ({k} values)')
+                o += 8 * k
+    except _Bad as exc:
+        return str(exc)
+    return None
+
+
+class _Bad(Exception):
+    pass

@@ -59,16 +59,72 @@ def plan_key(msg) -> tuple:
             len(msg.joint_trajectory.points))
 
 
-def _rows(points, field: str, width: int, what: str) -> np.ndarray:
-    rows = [getattr(p, field) for p in points]
-    bad = [i for i, r in enumerate(rows) if len(r) != width]
-    if bad:
-        raise PlanError(f'{what}.{field}: point {bad[0]} has '
-                        f'{len(rows[bad[0]])} values, expected {width}')
-    out = np.array([list(r) for r in rows], dtype=float).reshape(-1, width)
-    if not np.all(np.isfinite(out)):
+#: the most points (knots of joint_trajectory, and as many of
+#: task_space_trajectory) a plan may have: 100 s at the planner's 1 ms
+MAX_PLAN_POINTS = 100_000
+#: the most feedback gains a plan may carry (one per feedback_period)
+MAX_FEEDBACK_GAINS = 100_000
+#: the most joints or task coordinates of a plan
+MAX_PLAN_WIDTH = 64
+
+
+class Ragged:
+    """Rows of a plan field that are not all one width: the first point
+    whose width differs from point 0's."""
+
+    def __init__(self, point: int, width: int):
+        self.point, self.width = point, width
+
+
+@dataclass
+class PlanArrays:
+    """The fields of a SwingUpPlan that :func:`tracked_from_arrays` reads,
+    as arrays, unchecked: what :func:`arrays_from_msg` takes from a message
+    and a serialized-plan reader from its bytes. ``joint`` maps positions,
+    velocities, accelerations and effort, ``task`` y, y_dot and y_ddot to
+    (k, width) arrays in the plan's order (or :class:`Ragged`)."""
+    joint_pattern: str
+    joint_names: list
+    task_space: str
+    coordinate_names: tuple
+    coordinate_units: tuple
+    t: np.ndarray
+    t_task: np.ndarray
+    joint: dict
+    task: dict
+    feedback_kind: int
+    feedback_gains: np.ndarray
+    feedback_period: float
+    hold_position: np.ndarray
+    hold_gain: np.ndarray
+    hold_period: float
+    hold_region: float
+    seed: int
+    goal_level: int
+    key: tuple
+
+
+def rows_of(rows) -> object:
+    """(k, width) float array of equally long rows, or :class:`Ragged`."""
+    rows = list(rows)
+    width = len(rows[0]) if rows else 0
+    for i, r in enumerate(rows):
+        if len(r) != width:
+            return Ragged(i, len(r))
+    if width == 0 or not rows:
+        return np.zeros((len(rows), width))
+    return np.array([list(r) for r in rows], dtype=float).reshape(-1, width)
+
+
+def _rows(rows, field: str, width: int, what: str) -> np.ndarray:
+    if isinstance(rows, Ragged) or rows.shape[1] != width:
+        i, got = ((rows.point, rows.width) if isinstance(rows, Ragged)
+                  else (0, rows.shape[1]))
+        raise PlanError(f'{what}.{field}: point {i} has {got} values, '
+                        f'expected {width}')
+    if not np.all(np.isfinite(rows)):
         raise PlanError(f'{what}.{field}: holds NaN or inf')
-    return out
+    return rows
 
 
 def _finite(name: str, x) -> float:
@@ -91,6 +147,10 @@ def _feedback(msg, rows: int, n: int, order, duration: float,
     if not (math.isfinite(period) and period > 0.0):
         raise PlanError(f'feedback_period: must be > 0 with feedback_gains, '
                         f'got {period}')
+    if duration / period > MAX_FEEDBACK_GAINS:
+        raise PlanError(f'feedback_period: {period:g} s would need more than '
+                        f'{MAX_FEEDBACK_GAINS} gains for the {duration:.3f} s '
+                        f'plan')
     if rows == 0 or K.size % (rows * 2 * n):
         raise PlanError(f'feedback_gains: {K.size} values are not a whole '
                         f'number of {rows} x {2 * n} gains ({what} = '
@@ -147,43 +207,88 @@ def _hold(msg, robot: Robot, order) -> Optional[Hold]:
                 region=region)
 
 
+def arrays_from_msg(msg) -> PlanArrays:
+    """The fields :func:`tracked_from_arrays` reads, from a SwingUpPlan
+    message; refuses a plan of more than MAX_PLAN_POINTS points."""
+    jt, ts = msg.joint_trajectory, msg.task_space_trajectory
+    for what, points in (('joint_trajectory', jt.points),
+                         ('task_space_trajectory', ts.points)):
+        if len(points) > MAX_PLAN_POINTS:
+            raise PlanError(f'{what}: {len(points)} points, more than the '
+                            f'{MAX_PLAN_POINTS} a plan may have')
+    return PlanArrays(
+        joint_pattern=msg.joint_pattern,
+        joint_names=list(jt.joint_names) or list(msg.joint_names),
+        task_space=ts.task_space,
+        coordinate_names=tuple(ts.coordinate_names),
+        coordinate_units=tuple(ts.coordinate_units),
+        t=np.array([seconds(p.time_from_start) for p in jt.points]),
+        t_task=np.array([seconds(p.time_from_start) for p in ts.points]),
+        joint={f: rows_of(getattr(p, f) for p in jt.points)
+               for f in ('positions', 'velocities', 'accelerations',
+                         'effort')},
+        task={f: rows_of(getattr(p, f) for p in ts.points)
+              for f in ('y', 'y_dot', 'y_ddot')},
+        feedback_kind=int(msg.feedback_kind),
+        feedback_gains=np.asarray(msg.feedback_gains, dtype=float),
+        feedback_period=msg.feedback_period,
+        hold_position=np.asarray(msg.hold_position, dtype=float),
+        hold_gain=np.asarray(msg.hold_gain, dtype=float),
+        hold_period=msg.hold_period, hold_region=msg.hold_region,
+        seed=int(msg.seed), goal_level=int(msg.goal_level_requested),
+        key=plan_key(msg))
+
+
 def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
     """The plan as a ReferenceTrajectory in the robot's joint order."""
-    if msg.joint_pattern.upper() != robot.pattern:
+    return tracked_from_arrays(robot, arrays_from_msg(msg))
+
+
+def tracked_from_arrays(robot: Robot, a: PlanArrays) -> TrackedPlan:
+    """The plan of ``a`` checked against ``robot``, as a TrackedPlan in the
+    robot's joint order; raises PlanError naming the field."""
+    if a.joint_pattern.upper() != robot.pattern:
         raise PlanError(f'joint_pattern: the plan is for '
-                        f'{msg.joint_pattern!r}, this robot is '
+                        f'{a.joint_pattern!r}, this robot is '
                         f'{robot.pattern!r}')
-    jt, ts = msg.joint_trajectory, msg.task_space_trajectory
-    names = list(jt.joint_names) or list(msg.joint_names)
+    names = list(a.joint_names)
     if sorted(names) != sorted(robot.joint_names):
         raise PlanError(f'joint_names: {names} are not the joints '
                         f'{list(robot.joint_names)}')
     order = [names.index(name) for name in robot.joint_names]
-    if ts.task_space not in TASK_SPACES:
+    if a.task_space not in TASK_SPACES:
         raise PlanError(f'task_space_trajectory.task_space: unknown '
-                        f'{ts.task_space!r}; known: {sorted(TASK_SPACES)}')
-    if not jt.points:
+                        f'{a.task_space!r}; known: {sorted(TASK_SPACES)}')
+    t, t_task = np.asarray(a.t, dtype=float), np.asarray(a.t_task, float)
+    if not t.size:
         raise PlanError('joint_trajectory: no points')
-    if len(ts.points) != len(jt.points):
-        raise PlanError(f'task_space_trajectory: {len(ts.points)} points '
-                        f'but joint_trajectory has {len(jt.points)}')
-    t = np.array([seconds(p.time_from_start) for p in jt.points])
-    t_task = np.array([seconds(p.time_from_start) for p in ts.points])
+    if t.size > MAX_PLAN_POINTS:
+        raise PlanError(f'joint_trajectory: {t.size} points, more than the '
+                        f'{MAX_PLAN_POINTS} a plan may have')
+    if t_task.size != t.size:
+        raise PlanError(f'task_space_trajectory: {t_task.size} points '
+                        f'but joint_trajectory has {t.size}')
     if t.size > 1 and not np.all(np.diff(t) > 0):
         raise PlanError('joint_trajectory: time_from_start must increase')
     if np.max(np.abs(t - t_task)) > 1e-9:
         raise PlanError('task_space_trajectory: its times differ from '
                         'joint_trajectory')
     n = robot.n
-    cols = {f: _rows(jt.points, f, n, 'joint_trajectory')[:, order]
+    cols = {f: _rows(a.joint[f], f, n, 'joint_trajectory')[:, order]
             for f in ('positions', 'velocities', 'accelerations', 'effort')}
-    p = len(ts.coordinate_names)
-    task = make_task_space(ts.task_space)
-    if isinstance(task, PointPolar) and task.dim != p:
+    p = len(a.coordinate_names)
+    task = make_task_space(a.task_space)
+    dim = (task.dim if isinstance(task, PointPolar)
+           else len(task.names_for(robot)))
+    if dim == 0:
+        raise PlanError(f'task_space_trajectory.task_space: '
+                        f'{a.task_space} has no coordinates on '
+                        f'{robot.pattern}')
+    if dim != p:
         raise PlanError(f'task_space_trajectory.coordinate_names: '
-                        f'{ts.task_space} has {task.dim} coordinates, the '
+                        f'{a.task_space} has {dim} coordinates, the '
                         f'plan names {p}')
-    task_rows = {f: _rows(ts.points, f, p, 'task_space_trajectory')
+    task_rows = {f: _rows(a.task[f], f, p, 'task_space_trajectory')
                  for f in ('y', 'y_dot', 'y_ddot')}
     tau = cols['effort']
     if np.any(tau[:, robot.passive] != 0.0):
@@ -193,32 +298,31 @@ def reference_from_msg(robot: Robot, msg) -> TrackedPlan:
         t = np.array([0.0, 1e-9])
         cols = {k: np.repeat(v, 2, 0) for k, v in cols.items()}
         task_rows = {k: np.repeat(v, 2, 0) for k, v in task_rows.items()}
-    kind = int(msg.feedback_kind)
+    kind = int(a.feedback_kind)
     if kind not in FEEDBACK_KINDS:
         raise PlanError(f'feedback_kind: unknown {kind}; known: '
                         f'{sorted(FEEDBACK_KINDS)} (FEEDBACK_TASK_'
                         f'ACCELERATION, FEEDBACK_JOINT_TORQUE)')
     if kind == FEEDBACK_JOINT_TORQUE:
-        gains, period = _feedback(msg, robot.actuated.size, n, order,
+        gains, period = _feedback(a, robot.actuated.size, n, order,
                                   float(t[-1] - t[0]), 'l')
         if gains is None:
             raise PlanError('feedback_gains: FEEDBACK_JOINT_TORQUE plans '
                             'need their gains (there is no task-space PD to '
                             'fall back on)')
     else:
-        gains, period = _feedback(msg, p, n, order, float(t[-1] - t[0]))
-    hold = _hold(msg, robot, order)
+        gains, period = _feedback(a, p, n, order, float(t[-1] - t[0]))
+    hold = _hold(a, robot, order)
     traj = ReferenceTrajectory(
         t=t - t[0], y=task_rows['y'], dy=task_rows['y_dot'],
         ddy=task_rows['y_ddot'], q=cols['positions'], dq=cols['velocities'],
         ddq=cols['accelerations'], tau=cols['effort'],
         feedback_gains=gains, feedback_period=period)
-    return TrackedPlan(trajectory=traj, task=ts.task_space,
-                       coordinate_names=tuple(ts.coordinate_names),
-                       coordinate_units=tuple(ts.coordinate_units),
-                       seed=int(msg.seed),
-                       goal_level=int(msg.goal_level_requested),
-                       key=plan_key(msg), feedback_kind=kind, hold=hold)
+    return TrackedPlan(trajectory=traj, task=a.task_space,
+                       coordinate_names=tuple(a.coordinate_names),
+                       coordinate_units=tuple(a.coordinate_units),
+                       seed=int(a.seed), goal_level=int(a.goal_level),
+                       key=a.key, feedback_kind=kind, hold=hold)
 
 
 def _array(name: str, x, shape) -> np.ndarray:

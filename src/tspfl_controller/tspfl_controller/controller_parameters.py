@@ -1,0 +1,144 @@
+"""The controller node's parameters (besides robot.*), as one schema (no
+rclpy), and what they make: the core's settings, the tracking gains and the
+re-plan settings.
+
+Writable ones (``read_only=False``) are applied at run time
+(``parameters.watch``): the gains to the plan tracked (its law rebuilt)
+and to later ones, the thresholds and periods from the next control step.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict
+
+from tspfl_ros.parameters import Param
+from tspfl_core.tracking import TrackingGains
+from tspfl_controller.controller_core import CoreSettings
+from tspfl_controller.supervision import ReplanSettings
+
+_G = TrackingGains()
+_R = ReplanSettings()
+
+PARAMETERS = [
+    Param('control_period', 0.002,
+          's of sim time: the law is recomputed when the joint-state stamp '
+          'advanced this much; states in between are answered with the '
+          'held command', low=1e-6, high=1.0),
+    Param('auto_start', True, 'start tracking a plan as soon as it arrives '
+          'on /plan (else wait for ~/start)', read_only=False),
+    Param('joint_state_timeout', 0.5, 's of wall time without /joint_states '
+          'after which the controller commands zero torque', low=1e-3,
+          high=3600.0, read_only=False),
+    Param('state_period', 0.01, 's of sim time between /controller_state '
+          'messages (0 = every control cycle); a change of mode is always '
+          'published', low=0.0, high=3600.0, read_only=False),
+    Param('target_period', 0.04, 's of sim time between /task_target '
+          'messages (0 = none)', low=0.0, high=3600.0, read_only=False),
+    Param('gains.kp', [float(_G.kp)], '1/s^2, PD on the task coordinates y: '
+          'one value or one per coordinate', low=0.0, read_only=False),
+    Param('gains.kd', [float(_G.kd)], '1/s, PD on y: one or one per '
+          'coordinate', low=0.0, read_only=False),
+    Param('gains.kp_joint', float(_G.kp_joint), '1/s^2, null-space PD '
+          "toward the plan's actuated joints (Theorem 2)", low=0.0,
+          read_only=False),
+    Param('gains.kd_joint', float(_G.kd_joint), '1/s, null-space PD toward '
+          "the plan's actuated joints", low=0.0, read_only=False),
+    Param('gains.feedforward', bool(_G.feedforward), "add the plan's torque "
+          'as feed-forward', read_only=False),
+    Param('gains.plan_feedback', bool(_G.plan_feedback), 'along a plan that '
+          'carries feedback gains (a time-varying LQR the planner '
+          'designed), use them for v instead of PD on y', read_only=False),
+    Param('gains.damping', float(_G.damping), 'lambda of the damped '
+          'pseudo-inverse of Jbar near rank loss (units of Jbar)', low=0.0,
+          read_only=False),
+    Param('gains.rank_threshold', float(_G.rank_threshold), 'units of Jbar: '
+          'sigma_min(Jbar) below this counts as rank loss', low=0.0,
+          read_only=False),
+    Param('safety.rank_grace', 0.1, 's of sim time (and as many control '
+          'cycles) Jbar may stay rank-degenerate (damped law) before zero '
+          'torque', low=0.0, high=3600.0, read_only=False),
+    Param('replan.enabled', bool(_R.enabled), 're-plan from the actual '
+          'state when tracking fails', read_only=False),
+    Param('replan.error_threshold', [float(x) for x in _R.error_threshold],
+          'per task coordinate (rad, m): re-plan when |y_d - y| stays above '
+          'it for replan.error_duration; one value or one per coordinate; '
+          '0 = never', low=0.0, read_only=False),
+    Param('replan.error_duration', float(_R.error_duration), 's of sim time '
+          'the error must stay above its threshold', low=0.0,
+          read_only=False),
+    Param('replan.saturation_fraction', float(_R.saturation_fraction),
+          'share of the control cycles within replan.window with a clipped '
+          'torque that triggers a re-plan, in [0, 1] (> 1: never)', low=0.0,
+          read_only=False),
+    Param('replan.window', float(_R.window), 's of sim time over which '
+          'saturation is counted', low=0.0, read_only=False),
+    Param('replan.min_interval', float(_R.min_interval), 's of sim time '
+          'between two re-plan requests', low=0.0, read_only=False),
+    Param('replan.max_attempts', int(_R.max_attempts), 're-plan requests at '
+          'most per controller run', low=0, read_only=False),
+    Param('replan.max_planning_time', 20.0, 's, max_planning_time of a '
+          're-plan request (0 = planner default)', low=0.0, high=3600.0,
+          read_only=False),
+    Param('replan.goal_level', 0, "goal level of a re-plan (0 = the current "
+          "plan's)", low=0, high=4, read_only=False),
+    Param('replan.hold_simulation', False, 'lockstep only: withhold the '
+          'answer to the state a re-plan starts from until the plan arrives '
+          '(planning takes no sim time); never in realtime'),
+    Param('replan.timeout', 120.0, 's of wall time to wait for a re-plan '
+          'answer', low=1e-3, high=1e6, read_only=False),
+    Param('replan.service', '/plan_swing_up', 'name of the planning '
+          'service'),
+    Param('serialized_io', True, 'take /joint_states and publish '
+          '/effort_command serialized (rclpy raw subscription, publish of '
+          'bytes: the same messages, no Python message objects per cycle); '
+          'false = plain messages'),
+]
+
+BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+def _gain(values):
+    v = [float(x) for x in values]
+    if not v:
+        raise ValueError('need at least one value')
+    return v[0] if len(v) == 1 else tuple(v)
+
+
+def tracking_gains(p: Dict[str, Any]) -> TrackingGains:
+    try:
+        kp, kd = _gain(p['gains.kp']), _gain(p['gains.kd'])
+    except ValueError as exc:
+        raise ValueError(f'gains.kp/kd: {exc}') from None
+    return TrackingGains(
+        kp=kp, kd=kd, kp_joint=float(p['gains.kp_joint']),
+        kd_joint=float(p['gains.kd_joint']),
+        feedforward=bool(p['gains.feedforward']),
+        plan_feedback=bool(p['gains.plan_feedback']),
+        damping=float(p['gains.damping']),
+        rank_threshold=float(p['gains.rank_threshold']))
+
+
+def replan_settings(p: Dict[str, Any]) -> ReplanSettings:
+    return ReplanSettings(
+        enabled=bool(p['replan.enabled']),
+        error_threshold=tuple(float(x) for x in p['replan.error_threshold']),
+        saturation_fraction=float(p['replan.saturation_fraction']),
+        error_duration=float(p['replan.error_duration']),
+        window=float(p['replan.window']),
+        min_interval=float(p['replan.min_interval']),
+        max_attempts=int(p['replan.max_attempts'])).validate()
+
+
+def core_settings(p: Dict[str, Any]) -> CoreSettings:
+    return CoreSettings(
+        control_period=float(p['control_period']),
+        joint_state_timeout=float(p['joint_state_timeout']),
+        state_period=float(p['state_period']),
+        target_period=float(p['target_period']),
+        rank_grace=float(p['safety.rank_grace']),
+        auto_start=bool(p['auto_start']),
+        replan_timeout=float(p['replan.timeout']),
+        hold_simulation=bool(p['replan.hold_simulation']),
+        max_planning_time=float(p['replan.max_planning_time']),
+        goal_level=int(p['replan.goal_level']))
+
