@@ -143,8 +143,13 @@ class ControllerNode(Node):
         if o.replan is not None:
             self.send_replan(o.replan)
         log = self.get_logger()
-        for level, text in o.logs:
-            getattr(log, level)(text)
+        for level, text in o.logs:      # (rclpy: one severity per call site)
+            if level == 'info':
+                log.info(text)
+            elif level == 'warning':
+                log.warning(text)
+            else:
+                log.error(text)
 
     # -- joint states ---------------------------------------------------------
     def on_state_raw(self, raw: bytes) -> None:

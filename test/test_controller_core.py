@@ -1,0 +1,304 @@
+"""The controller's state machine (controller_core.ControllerCore) without
+DDS: every mode change, every refusal and every timeout, with the wall
+time passed in."""
+
+import math
+
+import numpy as np
+import pytest
+
+from msg_samples import make_plan
+from tspfl_controller.controller_core import (
+    BALANCING, HOLDING, IDLE, SAFE, TRACKING, ControllerCore, CoreSettings,
+    PlanRefused)
+from tspfl_controller.supervision import ReplanSettings
+from tspfl_core.model import Robot
+from tspfl_core.tracking import TrackingGains
+from tspfl_ros.messages import reference_from_msg
+
+MS = 1_000_000
+OFF = ReplanSettings(enabled=False)
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return Robot.from_pattern('PAAAA')
+
+
+@pytest.fixture(scope='module')
+def tracked(robot):
+    return reference_from_msg(robot, make_plan(1))
+
+
+@pytest.fixture(scope='module')
+def balanced(robot):
+    return reference_from_msg(robot, make_plan(2, balanced=True))
+
+
+def core_for(robot, replan=OFF, gains=TrackingGains(), ready=True, **kw):
+    return ControllerCore(robot, CoreSettings(**kw), gains, replan,
+                          planner_ready=lambda: ready)
+
+
+def start_q(tracked):
+    return tracked.trajectory.q[0].copy(), tracked.trajectory.dq[0].copy()
+
+
+def tracking_core(robot, tracked, **kw):
+    """A core tracking ``tracked``, started at stamp 0 (answered)."""
+    core = core_for(robot, **kw)
+    q, dq = start_q(tracked)
+    o = core.joint_state(0, q, dq, now=0.0)
+    assert not o.commands                   # idle: no answer
+    o = core.plan_received(core.prepare(tracked), 'test')
+    assert core.mode == TRACKING and o.command[0] == 0
+    core.adopted = o                        # what adopting it asked for
+    return core
+
+
+def test_modes_are_the_message_constants():
+    from tspfl_msgs.msg import ControllerState as S
+    assert (IDLE, TRACKING, HOLDING, SAFE, BALANCING) == (
+        S.MODE_IDLE, S.MODE_TRACKING, S.MODE_HOLDING, S.MODE_SAFE_ZERO,
+        S.MODE_BALANCING)
+
+
+def test_idle_answers_nothing_and_reports(robot):
+    core = core_for(robot)
+    o = core.joint_state(0, np.zeros(5), np.zeros(5), now=0.0)
+    assert not o.commands and o.states[0].mode == IDLE
+    assert 'waiting for a plan' in o.states[0].status
+    o = core.joint_state(0, np.zeros(5), np.zeros(5), now=0.1)
+    assert not o.commands                   # a resend while idle: still none
+
+
+def test_adoption_answers_the_waiting_state_then_holds_between_periods(
+        robot, tracked):
+    core = tracking_core(robot, tracked)
+    q, dq = start_q(tracked)
+    first = core.command.copy()
+    assert np.any(first != 0) and np.all(first[robot.passive] == 0)
+    # a resend of the answered state: the same answer, again
+    o = core.joint_state(0, q, dq, now=0.01)
+    assert o.command[0] == 0 and np.array_equal(o.command[1], first)
+    # 1 ms later (half a control period): the held command, no law step
+    o = core.joint_state(1 * MS, q + 0.1, dq, now=0.02)
+    assert np.array_equal(o.command[1], first) and core.law_ns == 0
+    # a full period later: the law again
+    o = core.joint_state(2 * MS, q + 0.1, dq, now=0.03)
+    assert core.law_ns == 2 * MS and not np.array_equal(o.command[1], first)
+
+
+def test_non_finite_then_recovery(robot, tracked):
+    core = tracking_core(robot, tracked, state_period=0.0)
+    q, dq = start_q(tracked)
+    bad = q.copy()
+    bad[0] = math.nan
+    o = core.joint_state(2 * MS, bad, dq, now=0.0)
+    assert core.mode == SAFE and not o.command[1].any()
+    assert 'non-finite joint state' in o.states[-1].status
+    assert [lvl for lvl, _ in o.logs] == ['warning']
+    o = core.joint_state(4 * MS, bad, dq, now=0.0)    # said once
+    assert not o.logs and not o.command[1].any()
+    o = core.joint_state(6 * MS, q, dq, now=0.0)
+    assert core.mode == TRACKING and o.command[1].any()
+    assert any('recovered from "non-finite joint state"' in t
+               for _, t in o.logs)
+
+
+def test_malformed_state_goes_safe(robot, tracked):
+    core = tracking_core(robot, tracked)
+    o = core.malformed_state(2 * MS, 'joint_states lacks joint(s)', now=0.0)
+    assert core.mode == SAFE and not o.command[1].any()
+    assert 'malformed joint state' in o.states[-1].status
+
+
+def test_stale_joint_states_time_out(robot, tracked):
+    core = tracking_core(robot, tracked, joint_state_timeout=0.5)
+    assert not core.watchdog(now=0.4).commands          # not yet
+    o = core.watchdog(now=0.6)
+    assert core.mode == SAFE and core.stale and not o.command[1].any()
+    assert 'stale joint states' in o.states[-1].status
+    q, dq = start_q(tracked)
+    o = core.joint_state(2 * MS, q, dq, now=0.7)
+    assert core.mode == TRACKING and not core.stale and o.command[1].any()
+
+
+def test_rank_loss_has_a_grace_period(robot, tracked):
+    # every state counts as rank loss with this threshold
+    core = tracking_core(robot, tracked, rank_grace=0.01,
+                         gains=TrackingGains(rank_threshold=1e12))
+    q, dq = start_q(tracked)
+    stamp = 0
+    while stamp < 10 * MS:
+        stamp += 2 * MS
+        core.joint_state(stamp, q, dq, now=0.0)
+        assert core.mode == TRACKING, stamp
+    for _ in range(3):
+        stamp += 2 * MS
+        o = core.joint_state(stamp, q, dq, now=0.0)
+    assert core.mode == SAFE and not o.command[1].any()
+    assert 'rank-degenerate Jbar' in core.status
+
+
+def test_the_end_of_a_plan_holds_it(robot, tracked):
+    core = tracking_core(robot, tracked)
+    q = tracked.trajectory.q[-1]
+    o = core.joint_state(1100 * MS, q, np.zeros(5), now=0.0)
+    assert core.mode == HOLDING and o.states[-1].mode == HOLDING
+    assert 'holding the last target' in core.status
+
+
+def test_a_plan_with_a_hold_balances_then_leaving_the_region_is_safe(
+        robot, balanced):
+    core = tracking_core(robot, balanced)
+    hold = balanced.hold.position
+    core.joint_state(1100 * MS, hold.copy(), np.zeros(5), now=0.0)
+    assert core.mode == BALANCING
+    o = core.joint_state(1102 * MS, hold + 1.0, np.zeros(5), now=0.0)
+    assert core.mode == SAFE and 'left the hold region' in core.status
+    assert not o.command[1].any()
+    # latched: back inside the region is still zero torque
+    core.joint_state(1104 * MS, hold.copy(), np.zeros(5), now=0.0)
+    assert core.mode == SAFE
+
+
+def test_gains_that_do_not_fit_the_plan_are_refused(robot, tracked):
+    core = core_for(robot, gains=TrackingGains(kp=(1.0, 2.0, 3.0)))
+    with pytest.raises(PlanRefused, match='gains.kp: 3 values, need 1 or 2'):
+        core.prepare(tracked)
+    core.joint_state(0, np.zeros(5), np.zeros(5), now=0.0)
+    o = core.refuse('received on /plan', 'gains.kp: 3 values')
+    assert core.mode == IDLE and o.states[-1].status.startswith(
+        'refused a plan (received on /plan): gains.kp')
+    assert o.logs[0][0] == 'error'
+
+
+def test_start_and_stop(robot, tracked):
+    core = core_for(robot, auto_start=False)
+    ok, why, o = core.start()
+    assert not ok and why == 'no plan received yet'
+    q, dq = start_q(tracked)
+    core.joint_state(0, q, dq, now=0.0)
+    o = core.plan_received(core.prepare(tracked), 'test')
+    assert core.mode == IDLE and not o.commands         # waits for ~/start
+    ok, why, o = core.start()
+    assert ok and core.mode == TRACKING and o.command[0] == 0
+    o = core.stop()
+    assert core.mode == IDLE and not o.command[1].any()
+    assert not core.joint_state(2 * MS, q, dq, now=0.0).commands
+
+
+def test_replan_request_answer_failure_and_timeout(robot, tracked):
+    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                            min_interval=0.0)
+    core = tracking_core(robot, tracked, replan=replan, replan_timeout=5.0,
+                         joint_state_timeout=100.0)
+    q, dq = start_q(tracked)
+    # the plan's own first step already misses the threshold
+    r = core.adopted.replan
+    assert r is not None and 'tracking error' in r.reason
+    assert np.array_equal(r.q, q) and r.seed == tracked.seed + 1000
+    core.replan_sent(r.token, now=1.0)
+    # a second one is not requested while the first is pending
+    assert core.joint_state(4 * MS, q + 0.2, dq, now=1.0).replan is None
+    # the answer: adopted from the latest state
+    again = core.prepare(tracked)
+    o = core.replan_done(r.token, now=3.0, active=again)
+    assert core.replans == 1 and core.plan is again
+    assert again.start_ns == 4 * MS and core.pending is None
+    # an answer to nothing pending is ignored
+    assert not core.replan_done(r.token, now=3.0, failure='x').logs
+    # a failed one keeps the plan
+    o = core.joint_state(6 * MS, q + 0.2, dq, now=3.0)
+    core.replan_sent(o.replan.token, now=3.0)
+    o = core.replan_done(o.replan.token, now=4.0, failure='no plan found')
+    assert core.plan is again and 're-plan failed' in o.logs[0][1]
+    # one that never answers times out
+    o = core.joint_state(8 * MS, q + 0.2, dq, now=4.0)
+    core.replan_sent(o.replan.token, now=4.0)
+    assert not core.watchdog(now=8.0).logs
+    o = core.watchdog(now=9.5)
+    assert core.pending is None and 'no answer in time' in o.logs[0][1]
+
+
+def test_replan_without_a_planner_is_said_once(robot, tracked):
+    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                            min_interval=0.0)
+    core = tracking_core(robot, tracked, replan=replan, ready=False)
+    q, dq = start_q(tracked)
+    o = core.adopted
+    assert o.replan is None and any('not available' in t for _, t in o.logs)
+    o = core.joint_state(2 * MS, q + 0.2, dq, now=0.0)
+    assert o.replan is None and not o.logs
+
+
+def test_hold_simulation_withholds_the_answer_until_the_plan(robot, tracked):
+    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                            min_interval=0.0)
+    core = tracking_core(robot, tracked, replan=replan,
+                         hold_simulation=True)
+    q, dq = start_q(tracked)
+    token = core.adopted.replan.token
+    # the state the re-plan starts from was answered; the next one waits
+    assert core.joint_state(2 * MS, q, dq, now=0.0).commands == []
+    assert core.watchdog(now=100.0).commands == []      # not stale: held
+    o = core.replan_done(token, now=1.0, active=core.prepare(tracked))
+    assert o.command[0] == 2 * MS and core.plan.start_ns == 2 * MS
+
+
+def test_a_restarted_simulator_at_the_plan_start_tracks_it_again(
+        robot, tracked):
+    core = tracking_core(robot, tracked)
+    q, dq = start_q(tracked)
+    for k in range(1, 50):
+        core.joint_state(2 * k * MS, q, dq, now=0.0)
+    o = core.joint_state(0, q, dq, now=1.0)       # time starts again
+    assert core.mode == TRACKING and o.command[0] == 0
+    assert core.plan.start_ns == 0 and core.restarts == 1
+    assert 'started again' in o.logs[0][1]
+    o = core.joint_state(2 * MS, q, dq, now=1.0)
+    assert o.command[0] == 2 * MS
+
+
+def test_a_restarted_simulator_elsewhere_idles_until_start(robot, tracked):
+    core = tracking_core(robot, tracked)
+    q, dq = start_q(tracked)
+    core.joint_state(100 * MS, q, dq, now=0.0)
+    o = core.joint_state(0, q + 1.0, dq, now=1.0)
+    assert core.mode == IDLE and not o.commands
+    assert 'call ~/start' in o.states[-1].status
+    ok, why, o = core.start()
+    assert ok and core.mode == TRACKING and o.command[0] == 0
+    assert core.plan.start_ns == 0
+
+
+def test_a_fault_is_zero_torque_until_the_next_good_step(robot, tracked):
+    core = tracking_core(robot, tracked)
+    o = core.fault('on_state_raw', RuntimeError('boom'))
+    assert core.mode == SAFE and not o.command[1].any()
+    assert 'internal error' in o.states[-1].status
+    assert o.logs[0] == ('error', "on_state_raw failed: RuntimeError('boom')")
+    q, dq = start_q(tracked)
+    o = core.joint_state(2 * MS, q, dq, now=0.0)
+    assert core.mode == TRACKING and o.command[1].any()
+
+
+def test_a_fault_while_idle_stays_silent(robot):
+    core = core_for(robot)
+    o = core.fault('on_plan', ValueError('x'))
+    assert core.mode == IDLE and not o.commands
+
+
+def test_reconfigure_rebuilds_the_law_of_the_plan(robot, tracked):
+    core = tracking_core(robot, tracked)
+    q, dq = start_q(tracked)
+    core.joint_state(2 * MS, q + 0.05, dq, now=0.0)
+    before = core.command.copy()
+    core.reconfigure(CoreSettings(), TrackingGains(kp=0.0, kd=0.0,
+                                                   feedforward=False), OFF)
+    core.joint_state(4 * MS, q + 0.05, dq, now=0.0)
+    assert not np.allclose(core.command, before)
+    with pytest.raises(PlanRefused):
+        core.reconfigure(CoreSettings(), TrackingGains(kp=(1.0, 2.0, 3.0)),
+                         OFF)
