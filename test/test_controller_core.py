@@ -302,3 +302,10 @@ def test_reconfigure_rebuilds_the_law_of_the_plan(robot, tracked):
     with pytest.raises(PlanRefused):
         core.reconfigure(CoreSettings(), TrackingGains(kp=(1.0, 2.0, 3.0)),
                          OFF)
+
+
+def test_start_after_only_refused_plans_says_why(robot):
+    core = core_for(robot)
+    core.refuse('received on /plan', 'hold_gain: 3 values')
+    ok, why, o = core.start()
+    assert not ok and 'hold_gain: 3 values' in why

@@ -117,10 +117,10 @@ class ReplanRequest:
 
 @dataclass
 class Output:
-    """What one call asks the node to do, in this order: publish
+    """What one call asks the node to do, in this order: log ``logs``
+    ((level, text), level 'info', 'warning' or 'error'), publish
     ``commands`` ((stamp ns, full torque n)), ``states`` and ``targets``
-    ((stamp, (x, y, z))), request ``replan``, log ``logs`` ((level, text),
-    level 'info', 'warning' or 'error')."""
+    ((stamp, (x, y, z))), request ``replan``."""
     commands: List[Tuple[int, np.ndarray]] = field(default_factory=list)
     states: List[StateReport] = field(default_factory=list)
     targets: List[Tuple[int, Tuple[float, float, float]]] = \
@@ -408,8 +408,8 @@ class ControllerCore:
     def start(self) -> Tuple[bool, str, Output]:
         """~/start: track the last plan from the latest state: (success,
         message, Output)."""
-        if self.last_plan is None:
-            return False, 'no plan received yet'
+        if self.last_plan is None:     # none, or every one refused
+            return False, self.refusal or 'no plan received yet'
         try:
             active = self.prepare(self.last_plan)
         except ValueError as exc:

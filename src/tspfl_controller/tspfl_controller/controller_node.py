@@ -131,6 +131,14 @@ class ControllerNode(Node):
         return call
 
     def carry_out(self, o) -> None:
+        log = self.get_logger()
+        for level, text in o.logs:      # (rclpy: one severity per call site)
+            if level == 'info':
+                log.info(text)
+            elif level == 'warning':
+                log.warning(text)
+            else:
+                log.error(text)
         for stamp, tau in o.commands:
             self.publish_command(stamp, tau)
         for report in o.states:
@@ -142,14 +150,6 @@ class ControllerNode(Node):
             self.target_pub.publish(m)
         if o.replan is not None:
             self.send_replan(o.replan)
-        log = self.get_logger()
-        for level, text in o.logs:      # (rclpy: one severity per call site)
-            if level == 'info':
-                log.info(text)
-            elif level == 'warning':
-                log.warning(text)
-            else:
-                log.error(text)
 
     # -- joint states ---------------------------------------------------------
     def on_state_raw(self, raw: bytes) -> None:
