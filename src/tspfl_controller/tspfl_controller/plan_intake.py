@@ -111,10 +111,91 @@ class _Cdr:
         return sec, nanosec
 
 
+#: points read per numpy step on the fast path (bounds each step's hold
+#: of the interpreter)
+CHUNK = 2048
+
+
+def _point(c: _Cdr, what: str, i: int, fields) -> Tuple[list, list, int]:
+    """One point read generically: (the offsets of each field's count,
+    each field's values, the offset of its time_from_start)."""
+    counts, values = [], []
+    for f in fields:
+        counts.append(c.o + (-(c.o - 4) % 4))
+        values.append(c.doubles(f'{what}.points[{i}].{f}', MAX_PLAN_WIDTH))
+    at = c.o + (-(c.o - 4) % 4)
+    c.i32(f'{what}.points[{i}].time_from_start')
+    c.u32(f'{what}.points[{i}].time_from_start')
+    return counts, values, at
+
+
+def _points_fast(c: _Cdr, what: str, fields, k: int):
+    """Points that all have the widths of the first three: their layout
+    repeats, every point once the alignment settles or every two points,
+    so they are read with strided numpy gathers, in chunks. None when they
+    do not (the caller reads them one by one)."""
+    first = [c.o]
+    p = []
+    for i in range(3):
+        p.append(_point(c, what, i, fields))
+        first.append(c.o)
+    widths = [v.size for v in p[0][1]]
+    if any([v.size for v in q[1]] != widths for q in p) or 0 in widths:
+        return None
+    align = [(o - 4) % 8 for o in first]
+    if align[1] == align[2]:        # from point 1 on, one point repeats
+        i0, period = 1, 1
+    elif align[0] == align[2]:      # two points repeat
+        i0, period = 0, 2
+    else:
+        return None
+    stride = first[i0 + period] - first[i0]
+    n_rest = k - i0
+    end = first[i0] + (n_rest // period) * stride
+    if n_rest % period:
+        end += first[i0 + 1] - first[i0]
+    if end > c.size:
+        raise PlanError(f'{what}.points: the serialized plan is truncated '
+                        f'({c.size} bytes)')
+    u32 = np.frombuffer(c.raw, '<u4', (c.size - 4) // 4, 4)
+    i32 = u32.view('<i4')
+    f64 = np.frombuffer(c.raw, '<f8', (c.size - 4) // 8, 4)
+    t = np.empty(k)
+    rows = {f: np.empty((k, w)) for f, w in zip(fields, widths)}
+    if i0:                          # point 0 as read
+        for f, v in zip(fields, p[0][1]):
+            rows[f][0] = v
+        t[0] = i32[(p[0][2] - 4) // 4] + 1e-9 * u32[(p[0][2] - 4) // 4 + 1]
+    for lo in range(i0, k, CHUNK):
+        hi = min(k, lo + CHUNK)
+        for phase in range(period):
+            counts, _, at = p[i0 + phase]
+            idx = np.arange(lo + (phase - lo + i0) % period, hi, period)
+            if not idx.size:
+                continue
+            base = (idx - i0 - phase) // period * stride
+            for f, w, o in zip(fields, widths, counts):
+                if np.any(u32[(base + o - 4) // 4] != w):
+                    return None
+                d = o + 4 + (-o % 8)        # the values, aligned to 8
+                rows[f][idx] = f64[((base + d - 4) // 8)[:, None]
+                                   + np.arange(w)]
+            j = (base + at - 4) // 4
+            t[idx] = i32[j] + 1e-9 * u32[j + 1]
+    c.o = end
+    return t, rows
+
+
 def _points(c: _Cdr, what: str, fields) -> Tuple[np.ndarray, dict]:
     """The points of a trajectory: times (s) and each field as a (k,
     width) array (or Ragged)."""
     k = c.count(f'{what}.points', 8 * len(fields) + 8, MAX_PLAN_POINTS)
+    if k >= 4:
+        o = c.o
+        fast = _points_fast(c, what, fields, k)
+        if fast is not None:
+            return fast
+        c.o = o                     # read them one by one instead
     t = np.empty(k)
     rows = {f: None for f in fields}
     for i in range(k):
