@@ -81,6 +81,26 @@ def synthetic(points, seed):
     return serialize_message(synthetic_plan(points, seed))
 
 
+PUBLISH = """
+import sys, rclpy
+from pathlib import Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from tspfl_msgs.msg import SwingUpPlan
+rclpy.init()
+n = Node('adoption_bench_plan')
+pub = n.create_publisher(SwingUpPlan, '/plan', QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+pub.publish(Path(sys.argv[1]).read_bytes())
+print('PUBLISHED', flush=True)
+try:
+    rclpy.spin(n)
+except KeyboardInterrupt:
+    pass
+"""
+
+
 def percentiles(gaps):
     g = np.asarray(gaps) * 1e3
     if not g.size:
@@ -105,9 +125,6 @@ def bench_gaps(args, env, tmp):
                           QoSProfile(depth=1000,
                                      reliability=ReliabilityPolicy.RELIABLE),
                           raw=True)
-    pub = n.create_publisher(SwingUpPlan, '/plan', QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(n)
 
@@ -120,11 +137,25 @@ def bench_gaps(args, env, tmp):
                   tmp / 'sim.log', env),
              Proc(node('tspfl_controller', 'controller_node', 'controller',
                        'replan.enabled:=false'), tmp / 'controller.log', env)]
-    plans = {k: [synthetic(k, 1000 + 100 * i + r) for r in range(args.repeat)]
-             for i, k in enumerate(args.points)}
+    plans = {}
+    for i, k in enumerate(args.points):
+        plans[k] = []
+        for r in range(args.repeat):
+            path = tmp / f'plan{k}_{r}.cdr'
+            path.write_bytes(synthetic(k, 1000 + 100 * i + r))
+            plans[k].append(path)
+    first = tmp / 'first.cdr'
+    first.write_bytes(synthetic(3000, 999))
     rows = []
+    publishers = []
+
+    def publish(path):
+        """A process of its own publishes the plan (a publish of many
+        megabytes blocks its caller: not this process's subscriber)."""
+        publishers.append(Proc([sys.executable, '-c', PUBLISH, str(path)],
+                               tmp / f'{path.stem}.log', env))
     try:
-        pub.publish(synthetic(3000, 999))            # something to track
+        publish(first)                               # something to track
         deadline = time.monotonic() + 180
         while len(arrivals) < 500:
             spin(0.1)
@@ -139,7 +170,7 @@ def bench_gaps(args, env, tmp):
             for r, raw in enumerate(plans[k]):
                 seed = 1000 + 100 * i + r
                 start = time.monotonic()
-                pub.publish(raw)
+                publish(raw)
                 deadline = start + 300
                 while not re.search(rf'seed {seed}, goal level',
                                     procs[1].text()):
@@ -149,10 +180,11 @@ def bench_gaps(args, env, tmp):
                 spin(1.0)
                 gaps += [b - a for a, b in zip(arrivals, arrivals[1:])
                          if a >= start]
+                publishers.pop().stop()
             rows.append((f'{k} points x {args.repeat}', gaps))
         timeouts = procs[0].text().count('no effort command for')
     finally:
-        for p in procs:
+        for p in procs + publishers:
             p.stop()
         ex.shutdown()
         n.destroy_node()

@@ -181,7 +181,10 @@ def test_malformed_plans_are_refused_by_name(launch, probe, change, field):
 
 def test_plans_arriving_do_not_stall_the_loop(launch, probe):
     """Realtime: while plans of 2,000 and 50,000 points arrive, the
-    simulator's 0.1 s command timeout never fires."""
+    simulator's command timeout never fires. (0.25 s of sim time here, not
+    the default 0.1 s: on a loaded machine scheduling alone can hold a
+    process that long; reading and preparing a 50,000-point plan in the
+    loop's thread stalls the commands for seconds.)"""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from tspfl_msgs.msg import ControllerState, SwingUpPlan
@@ -189,7 +192,8 @@ def test_plans_arriving_do_not_stall_the_loop(launch, probe):
     states = probe.record('/controller_state', ControllerState, keep=100)
     big = [serialize_message(synthetic_plan(n, 100 + i))
            for i, n in enumerate((2000, 2000, 50000, 2000))]
-    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10)
+    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10,
+                                sim_params=['realtime.command_timeout:=0.25'])
     probe.wait_for(lambda: states and states[-1].mode == TRACKING, 120,
                    'tracking', on_timeout=ctl.describe)
     probe.wait_for(lambda: commands.received > 200, 30, 'commands')

@@ -148,6 +148,9 @@ class ActivePlan:
         self.radius_task = (PointPolar(self.task.point, ('radius',))
                             if isinstance(self.task, PointPolar)
                             and 'radius' not in self.task.coords else None)
+        # the trajectory's lookup tables, built here (off the control loop,
+        # in the intake's worker) rather than at the first step
+        self.traj.at(0.0)
 
     def restarted(self) -> 'ActivePlan':
         """The same plan, to be tracked again from its start."""

@@ -15,9 +15,11 @@ the topics, services and timers, converts messages, and carries out what
 the core returns. The control step runs in the /joint_states callback, on
 a small node of its own (``controller_loop``, tspfl_ros.spinning); with
 ``serialized_io`` it takes the joint states serialized and publishes the
-commands as bytes (tspfl_ros.joint_state_cdr). A plan is read and prepared
-off that loop (``plan_intake``: a worker thread over the serialized plan)
-and switched in between two control steps. Input that cannot be read is
+commands as bytes (tspfl_ros.joint_state_cdr). A plan is taken by a helper
+process (``plan_relay``: rclpy holds the interpreter for the whole take of
+a message, long for a large plan), read and prepared off the loop
+(``plan_intake``: a worker thread over the serialized plan) and switched
+in between two control steps. Input that cannot be read is
 refused, counted and logged at most once a second per kind
 (``ThrottledLog``); an unexpected error in any callback puts the core in
 SAFE_ZERO (``ControllerCore.fault``) and the node keeps running.
@@ -30,7 +32,7 @@ import time
 from tspfl_controller.controller_core import ControllerCore, PlanRefused
 from tspfl_controller.controller_parameters import (
     PARAMETERS, core_settings, replan_settings, tracking_gains)
-from tspfl_controller.plan_intake import PlanIntake
+from tspfl_controller.plan_intake import PlanIntake, PlanRelay
 from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
                                        joint_state_problem)
 from tspfl_ros.throttle import ThrottledLog
@@ -91,9 +93,15 @@ class ControllerNode(Node):
         self.intake_wake = self.create_guard_condition(
             self.guarded(self.on_intake))
         self.intake.on_ready = self.intake_wake.trigger
-        self.create_subscription(SwingUpPlan, 'plan',
-                                 self.guarded(self.on_plan), LATCHED,
-                                 raw=True)
+        self.relay = None
+        if p['plan_relay']:         # /plan taken in a helper process
+            self.relay = PlanRelay(self.intake, f'{self.get_name()}_plan_relay',
+                                   self.resolve_topic_name('plan'),
+                                   log.warning)
+        else:
+            self.create_subscription(SwingUpPlan, 'plan',
+                                     self.guarded(self.on_plan), LATCHED,
+                                     raw=True)
         self.planner = self.create_client(PlanSwingUp, p['replan.service'])
         self.create_service(Trigger, '~/start', self.guarded(self.on_start))
         self.create_service(Trigger, '~/stop', self.guarded(self.on_stop))
@@ -317,6 +325,8 @@ class ControllerNode(Node):
 
 
 def _close(node):
+    if node.relay is not None:
+        node.relay.close()
     node.intake.close()
     node.loop.destroy_node()
     node.destroy_node()

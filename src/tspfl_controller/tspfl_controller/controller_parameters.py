@@ -88,6 +88,11 @@ PARAMETERS = [
           'answer', low=1e-3, high=1e6, read_only=False),
     Param('replan.service', '/plan_swing_up', 'name of the planning '
           'service'),
+    Param('plan_relay', True, 'take /plan in a helper process (python -m '
+          'tspfl_controller.plan_relay) and read it from a pipe: rclpy holds '
+          'the interpreter while it takes a message, so a large plan taken '
+          'in this process holds up the control loop (about 20 ms per MB on '
+          'a busy machine); false = a subscription in this process'),
     Param('serialized_io', True, 'take /joint_states and publish '
           '/effort_command serialized (rclpy raw subscription, publish of '
           'bytes: the same messages, no Python message objects per cycle); '
