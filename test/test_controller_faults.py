@@ -4,6 +4,7 @@ payloads on /joint_states that are no JointState, malformed plans, plans
 arriving while the loop runs in realtime, and a simulator killed and
 started again."""
 
+import re
 import signal
 
 import numpy as np
@@ -179,32 +180,47 @@ def test_malformed_plans_are_refused_by_name(launch, probe, change, field):
     assert probe.call(Trigger, '/controller/stop', Trigger.Request()).success
 
 
-def test_plans_arriving_do_not_stall_the_loop(launch, probe):
+def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
     """Realtime: while plans of 2,000 and 50,000 points arrive, the
-    simulator's command timeout never fires. (0.25 s of sim time here, not
-    the default 0.1 s: on a loaded machine scheduling alone can hold a
-    process that long; reading and preparing a 50,000-point plan in the
-    loop's thread stalls the commands for seconds.)"""
+    controller answers the simulator's states without a gap: between two
+    consecutive commands it received no more than 0.25 s of sim time
+    passed (a controller held up for longer finds only the last 10 states
+    in its queue, so the states in between go unanswered; reading and
+    preparing a 50,000-point plan in the loop's thread holds it up for
+    seconds). Sim time, not wall time: a simulator that falls behind the
+    wall clock slows sim time down instead of skipping it. (0.25 s rather
+    than a period: on a loaded machine scheduling alone can hold a process
+    for a tenth of a second.)"""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from tspfl_msgs.msg import ControllerState, SwingUpPlan
-    commands = probe.record('/effort_command', JointState, keep=100)
+    from tspfl_msgs.msg import ControllerState
+    commands = probe.record('/effort_command', JointState, depth=20000)
     states = probe.record('/controller_state', ControllerState, keep=100)
-    big = [serialize_message(synthetic_plan(n, 100 + i))
-           for i, n in enumerate((2000, 2000, 50000, 2000))]
-    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10,
-                                sim_params=['realtime.command_timeout:=0.25'])
+    files = []
+    for i, n in enumerate((2000, 2000, 50000, 2000)):
+        files.append(tmp_path / f'plan{i}.cdr')
+        files[-1].write_bytes(serialize_message(synthetic_plan(n, 100 + i)))
+    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10)
     probe.wait_for(lambda: states and states[-1].mode == TRACKING, 120,
                    'tracking', on_timeout=ctl.describe)
     probe.wait_for(lambda: commands.received > 200, 30, 'commands')
-    pub = probe.publisher('/plan', SwingUpPlan, latched=True)
-    for i, raw in enumerate(big):
-        pub.publish(raw)
-        ctl.wait_for_output(rf'seed {100 + i}, goal level', 120)
+    first = commands.received
+    for i, path in enumerate(files):
+        pub = launch.script(HELPERS / 'publish_raw_plan.py', path,
+                            name=f'plan{i}')
+        probe.wait_for(lambda: re.search(rf'seed {100 + i}, goal level',
+                                         ctl.output()), 120,
+                       f'plan {i} adopted', on_timeout=ctl.describe)
         n = commands.received
         probe.wait_for(lambda: commands.received > n + 50, 30,
                        'commands after the plan')
-    assert 'no effort command for' not in sim.output(), sim.output()
+        pub.stop()
+    stamps = np.array([ns(c.header.stamp) for c in commands.since(first)])
+    assert commands.received == len(commands)       # none dropped here
+    gaps = np.diff(stamps)
+    assert gaps.min() > 0 and gaps.max() <= 250_000_000, (
+        f'the longest stretch of sim time without an answer: '
+        f'{gaps.max() * 1e-9:.3f} s')
     assert ctl.is_running()
 
 

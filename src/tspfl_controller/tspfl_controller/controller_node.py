@@ -29,14 +29,6 @@ from __future__ import annotations
 
 import time
 
-from tspfl_controller.controller_core import ControllerCore, PlanRefused
-from tspfl_controller.controller_parameters import (
-    PARAMETERS, core_settings, replan_settings, tracking_gains)
-from tspfl_controller.plan_intake import PlanIntake, PlanRelay
-from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
-                                       joint_state_problem)
-from tspfl_ros.throttle import ThrottledLog
-
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -47,27 +39,45 @@ from std_srvs.srv import Trigger
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_core.model import Robot
+from tspfl_controller.plan_relay import PARAM as RELAY_PARAM, PlanRelay
 from tspfl_ros import parameters
-from tspfl_ros.messages import PlanError, reference_from_msg
+from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
+                                       joint_state_problem)
 from tspfl_ros.qos import LATCHED, RELIABLE
-from tspfl_ros.robot_params import declare_robot
 from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
 from tspfl_ros.stamps import ns_of, set_stamp
+from tspfl_ros.throttle import ThrottledLog
+
+# (the laws, the plan conversions and the robot model load in __init__,
+# once the plan relay is on its way: their imports take most of a start)
 
 
 class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)
+        relay = parameters.declare(self, [RELAY_PARAM])[RELAY_PARAM.name]
+        log = self.get_logger()
+        self.relay = None
+        if relay:                   # /plan taken in a helper process
+            self.relay = PlanRelay(f'{self.get_name()}_plan_relay',
+                                   self.resolve_topic_name('plan'),
+                                   log.warning)
+        from tspfl_controller.controller_core import ControllerCore
+        from tspfl_controller.controller_parameters import (
+            PARAMETERS, core_settings, replan_settings, tracking_gains)
+        from tspfl_controller.plan_intake import PlanIntake
+        from tspfl_core.model import Robot
+        from tspfl_ros.robot_params import declare_robot
         self.robot = Robot(declare_robot(self))
-        self.params = p = parameters.declare(self, PARAMETERS)
+        schema = [q for q in PARAMETERS if q is not RELAY_PARAM]
+        self.params = p = parameters.declare(self, schema)
+        p[RELAY_PARAM.name] = relay
         self.core = ControllerCore(
             self.robot, core_settings(p), tracking_gains(p),
             replan_settings(p), planner_ready=self.planner_ready)
         parameters.watch(self, PARAMETERS, self.on_parameter)
-        log = self.get_logger()
         self.refused = ThrottledLog(log.warning, 1.0)
         self.names = list(self.robot.joint_names)
         A = self.robot.actuated
@@ -93,11 +103,8 @@ class ControllerNode(Node):
         self.intake_wake = self.create_guard_condition(
             self.guarded(self.on_intake))
         self.intake.on_ready = self.intake_wake.trigger
-        self.relay = None
-        if p['plan_relay']:         # /plan taken in a helper process
-            self.relay = PlanRelay(self.intake, f'{self.get_name()}_plan_relay',
-                                   self.resolve_topic_name('plan'),
-                                   log.warning)
+        if self.relay is not None:
+            self.relay.attach(self.intake)
         else:
             self.create_subscription(SwingUpPlan, 'plan',
                                      self.guarded(self.on_plan), LATCHED,
@@ -227,6 +234,8 @@ class ControllerNode(Node):
         return resp
 
     def on_parameter(self, name, value):
+        from tspfl_controller.controller_parameters import (
+            core_settings, replan_settings, tracking_gains)
         p = dict(self.params)
         p[name] = value
         try:
@@ -252,6 +261,8 @@ class ControllerNode(Node):
             lambda f, token=r.token: self.on_replan_done(token, f)))
 
     def on_replan_done(self, token, future) -> None:
+        from tspfl_controller.controller_core import PlanRefused
+        from tspfl_ros.messages import PlanError, reference_from_msg
         active, failure = None, None
         try:
             resp = future.result()

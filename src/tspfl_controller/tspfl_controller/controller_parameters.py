@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any, Dict
 
 from tspfl_ros.parameters import Param
+from tspfl_controller.plan_relay import PARAM as RELAY_PARAM
 from tspfl_core.tracking import TrackingGains
 from tspfl_controller.controller_core import CoreSettings
 from tspfl_controller.supervision import ReplanSettings
@@ -88,11 +89,7 @@ PARAMETERS = [
           'answer', low=1e-3, high=1e6, read_only=False),
     Param('replan.service', '/plan_swing_up', 'name of the planning '
           'service'),
-    Param('plan_relay', True, 'take /plan in a helper process (python -m '
-          'tspfl_controller.plan_relay) and read it from a pipe: rclpy holds '
-          'the interpreter while it takes a message, so a large plan taken '
-          'in this process holds up the control loop (about 20 ms per MB on '
-          'a busy machine); false = a subscription in this process'),
+    RELAY_PARAM,
     Param('serialized_io', True, 'take /joint_states and publish '
           '/effort_command serialized (rclpy raw subscription, publish of '
           'bytes: the same messages, no Python message objects per cycle); '

@@ -16,12 +16,9 @@ steps, and switches the plan in there: the loop never sees half a plan.
 
 from __future__ import annotations
 
-import os
 import struct
-import subprocess
 import sys
 import threading
-import time
 from collections import deque
 from typing import Callable, List, Optional, Tuple
 
@@ -340,69 +337,3 @@ class PlanIntake:
             self._wake.notify()
         self._thread.join(timeout=1.0)
 
-
-#: bytes: the largest serialized plan the relay passes on (100,000 points
-#: of a 64-joint chain fit; a larger one is skipped unread)
-MAX_PLAN_BYTES = 1 << 30
-
-
-class PlanRelay:
-    """The plan_relay helper process (see plan_relay.py) and the thread that
-    reads its pipe into ``intake``: started again, and said so through
-    ``log(text)``, if it ends while the controller runs."""
-
-    def __init__(self, intake: PlanIntake, node_name: str, topic: str,
-                 log: Callable[[str], None]):
-        self.intake, self.log = intake, log
-        self.argv = [sys.executable, '-m', 'tspfl_controller.plan_relay',
-                     node_name, topic]
-        self._closed = False
-        self.proc = None
-        self.starts = 0
-        self._thread = threading.Thread(target=self._run, daemon=True,
-                                        name='plan relay')
-        self._thread.start()
-
-    def _read(self, n: int) -> Optional[bytes]:
-        data = self.proc.stdout.read(n)
-        return data if data is not None and len(data) == n else None
-
-    def _run(self) -> None:
-        while not self._closed:
-            self.starts += 1
-            self.proc = subprocess.Popen(self.argv, stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE)
-            while not self._closed:
-                head = self._read(8)
-                if head is None:
-                    break
-                (size,) = struct.unpack('<Q', head)
-                if size > MAX_PLAN_BYTES:
-                    left = size
-                    while left > 0 and self._read(min(left, 1 << 20)):
-                        left -= min(left, 1 << 20)
-                    self.intake.refuse(f'a serialized plan of {size} bytes, '
-                                       f'more than {MAX_PLAN_BYTES}')
-                    continue
-                raw = self._read(size)
-                if raw is None:
-                    break
-                self.intake.submit(raw)
-            if self._closed:
-                return
-            code = self.proc.wait()
-            self.log(f'the plan relay ended (exit code {code}): starting it '
-                     f'again')
-            time.sleep(1.0)     # (not a synchronisation: a restart's pace)
-
-    def close(self) -> None:
-        self._closed = True
-        proc = self.proc
-        if proc is None:
-            return
-        try:
-            proc.stdin.close()
-            proc.terminate()
-            proc.wait(timeout=2.0)
-        except Exception:       # noqa: BLE001 (already gone, or stuck)
-            proc.kill()
