@@ -224,15 +224,20 @@ def bench_first_command(args, env, tmp):
         while 'PUBLISHED' not in plan.text():
             ex.spin_once(timeout_sec=0.05)
         for k in range(args.starts):
+            while 'simulating' not in sim.text():
+                ex.spin_once(timeout_sec=0.05)
+            end = time.monotonic() + 1.0     # what is still in flight
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
             got.clear()
             ctl = Proc(node('tspfl_controller', 'controller_node',
                             'controller', 'replan.enabled:=false'),
                        tmp / f'controller{k}.log', env)
-            while not got:
+            while not any(g > ctl.t0 for g in got):
                 ex.spin_once(timeout_sec=0.002)
                 if time.monotonic() - ctl.t0 > 120:
                     raise RuntimeError(ctl.text()[-2000:])
-            first = got[0] - ctl.t0
+            first = min(g for g in got if g > ctl.t0) - ctl.t0
             ctl.stop()
             rows.append(first)
             # the next controller meets the simulator where this one left
