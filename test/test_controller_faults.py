@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import HELPERS
-from test_controller_node import SAFE, TRACKING, start_loop
+from test_controller_node import TRACKING, start_loop
 from test_sim_node import node_argv, ns
 
 pytestmark = pytest.mark.ros

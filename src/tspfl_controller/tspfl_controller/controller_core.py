@@ -11,7 +11,8 @@ service call, a timer tick, a re-plan answer) and carries out what each
 call returns: an :class:`Output` with the commands to publish, the state
 reports, the task target, a re-plan to request and the lines to log. Wall
 time comes in as an argument (``now``, monotonic s), never read here, so
-every timeout is tested by passing the time.
+every timeout is tested by passing the time (the one clock read here is
+the thread's CPU time a control step took, for its report).
 
 Modes:
 
