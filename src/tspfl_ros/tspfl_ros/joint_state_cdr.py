@@ -274,3 +274,19 @@ def parse_joint_state(raw, max_bytes: int = 1 << 16):
         else:
             arrays.append(np.empty(0))
     return (sec * 1_000_000_000 + nanosec, frame_id, names, *arrays)
+
+
+#: the largest serialized JointState :func:`joint_state_problem` passes
+MAX_JOINT_STATE_BYTES = 1 << 20
+
+
+def joint_state_problem(raw: bytes,
+                        limit: int = MAX_JOINT_STATE_BYTES) -> Optional[str]:
+    """Why ``raw`` is not a serialized sensor_msgs/JointState (None if it is
+    one), by :func:`parse_joint_state`: a truncated message or a count of
+    4 G is refused without allocating it (rclpy's deserializer would try)."""
+    try:
+        parse_joint_state(raw, max_bytes=limit)
+    except MalformedMessage as exc:
+        return str(exc)
+    return None
