@@ -160,11 +160,11 @@ def test_joint_state_problem():
     for cut in range(len(raw) - 8):
         why = joint_state_problem(raw[:cut])
         assert why is not None, cut
-    assert 'not CDR' in joint_state_problem(b'\x01\x00\x00\x00' + raw[4:])
+    assert 'not plain CDR' in joint_state_problem(b'\x01\x00\x00\x00' + raw[4:])
     huge = bytearray(raw)
     huge[12:16] = b'\xff\xff\xff\xff'
-    assert joint_state_problem(bytes(huge)) == (
-        f'header.frame_id: a count of 4294967295 in {len(raw)} bytes')
+    assert joint_state_problem(bytes(huge)).startswith(
+        'header.frame_id: count 4294967295 does not fit')
     assert 'more than' in joint_state_problem(raw + bytes(1 << 20))
     # what it passes, rclpy reads
     assert deserialize_message(raw, JointState).name == ['joint1', 'joint2']
