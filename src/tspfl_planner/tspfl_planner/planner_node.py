@@ -9,205 +9,69 @@ second request while one runs is refused at once (the service answers
 ERROR_BUSY, the action rejects the goal; it would otherwise wait without a
 word). The batch kernels release the GIL.
 
+The node keeps the parameters (``planner_parameters``, applied from the
+next request on when set at run time), the service and action wiring and
+the conversion to messages; a request's fields are checked by
+``requests.options_for`` and planned by ``planning.plan_swing_up``.
+
 The action sends feedback every ``FEEDBACK_PERIOD`` s (``progress.
-ProgressRelay``); a cancelled goal stops the search within a batch of
-children, answers CANCELED (ERROR_CANCELED) and frees the node for the next
+ProgressRelay``); a cancelled goal stops the search within a piece of a
+depth, answers CANCELED (ERROR_CANCELED) and frees the node for the next
 request.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import fields
 
-import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from tspfl_msgs.action import PlanSwingUp as PlanSwingUpAction
 from tspfl_msgs.msg import SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_core.tracking import TrackingGains
 from tspfl_core import kernels
-from tspfl_planner.balanced import BalanceOptions
+from tspfl_core.model import Robot
 from tspfl_planner.busy import BusySlot
-from tspfl_ros.messages import plan_to_msg
-from tspfl_planner.feedback import FeedbackOptions
-from tspfl_core.goals import LEVEL_BALANCED, GoalSpec
+from tspfl_planner.planner_parameters import (  # noqa: F401 (NODE_DEFAULTS:
+    NODE_DEFAULTS, PLANNER_PARAMETERS, NodeOptions, node_options)  # helpers)
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
-                                    ERROR_INVALID_REQUEST, VerifyOptions,
-                                    plan_swing_up, validate_start)
+                                    ERROR_INVALID_REQUEST, plan_swing_up,
+                                    warm_up)
 from tspfl_planner.progress import ProgressRelay, cancel_message
 from tspfl_planner.progress_msgs import progress_to_feedback
-from tspfl_planner.refine import RefineOptions
-from tspfl_planner.search import SearchOptions
-from tspfl_planner.shooting import IntervalFunctions, ShootingOptions
-from tspfl_core.model import Robot
+from tspfl_planner.requests import describe, options_for
+from tspfl_ros.messages import plan_to_msg
+from tspfl_ros.parameters import declare, watch
+from tspfl_ros.qos import latched
 from tspfl_ros.robot_params import declare_robot
 from tspfl_ros.spinning import run_node
 
 #: s between two feedback messages of the action (4 Hz)
 FEEDBACK_PERIOD = 0.25
 
-#: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
-NODE_DEFAULTS = SearchOptions(max_time=60.0)
-
-SEARCH_DESCRIPTIONS = {
-    'task': "task space: 'com_polar' (theta_com, r_com), 'theta_com' or "
-            "'theta_end'",
-    'actions_per_dim': 'N, task accelerations per task coordinate',
-    'depth_limit': 'D, largest search depth (steps of step_duration)',
-    'branching': 'K: leaves kept per depth B = K N^p when nodes_per_depth = 0',
-    'nodes_per_depth': 'B, leaves kept per depth (0 = K N^p)',
-    'step_duration': 's, dT: how long each action is held',
-    'integrator': "'dopri5' (Dormand-Prince 5(4), error-controlled) or "
-                  "'rk4' (fixed substeps)",
-    'tolerance': "rad and rad/s, dopri5's largest local error per step",
-    'substep': 's, longest integration step inside dT',
-    'substep_angle': 'rad a joint may turn in one RK4 step (rk4 only: '
-                     'shorter steps for fast joints)',
-    'law': "'min_torque' (Theorem 2, least-torque null space) or 'min_norm' "
-           "(Theorem 1, the paper's)",
-    'action_grid': "'least_torque' (grid centred per node on its least-torque"
-                   " action), 'feasible' (that grid stretched per node to the "
-                   "torque-feasible extent) or 'fixed' (the paper's)",
-    'action_half_width': 'rad/s^2 and m/s^2 per task coordinate: half width '
-                         'of the action grid',
-    'damping': 'lambda of the damped pseudo-inverse near rank loss',
-    'torque_margin': 'fraction of each torque limit held back for feedback, '
-                     'in [0, 1)',
-    'pruning_alpha': 'alpha of Algorithm 2, in (0, 1]',
-    'energy_weight': 'metric weight of |E - E_goal| / E_goal',
-    'energy': "E in the metric: 'total' (the paper's), 'com' (the energy "
-              "of the COM's motion alone: whirling links do not count) or "
-              "'both' (their mean)",
-    'posture_weight': 'metric weight of the base-weighted |q_i| / pi, i >= 2',
-    'whirl_limit': 'forbid |q_i| > pi (i >= 2) along every step',
-    'max_joint_speed': 'rad/s, forbid faster joints along every step (0 = no '
-                       'limit)',
-    'max_time': 's, default wall-clock budget of one search',
-    'evaluation': "'all' (the paper's: every child simulated and goal-tested)"
-                  " or 'lazy' (only the children Algorithm 2 could keep)",
-    'goal_headroom': 'the search aims at theta_tolerance * (1 - this) (and a '
-                     'slightly larger r_com), in [0, 1)',
-    'internal_weight': "metric weight of (E - E_com) / E_goal, the energy "
-                       "of the links' motion about the COM (0 = none)",
-    'goal_weight': 'metric weight of the COM angle and r_com shortfall near '
-                   'the goal energy (0 = the paper\'s metric)',
-}
-GOAL_DESCRIPTIONS = {
-    'level': 'goal level planned for by default: 1, 2, 3 or 4 (balanced: '
-             'the search, then trajectory optimization to the upright at '
-             'rest)',
-    'theta_tolerance': 'rad, |theta_com - pi| accepted as upright',
-    'radius_fraction': 'of the straight chain r_com, least accepted r_com',
-    'straight_tolerance': 'rad, |q_i| (i >= 2) accepted as straight (level 3)',
-    'speed_tolerance': 'rad/s, |q_i\'| accepted as slow (level 3)',
-}
-VERIFY_DESCRIPTIONS = {
-    'fine_step': 's, Pinocchio RK4 step of both plan checks',
-    'segment_tolerance': 'rad and rad/s, allowed knot mismatch of a segment',
-    'closed_loop': 'run the closed-loop check before answering',
-    'control_period': 's, tracking-law period in the closed-loop check',
-    'hold': 's, time after the plan kept in the closed-loop check',
-}
-FEEDBACK_DESCRIPTIONS = {
-    'enabled': "design each plan's own feedback, a time-varying LQR on the "
-               'whole state (used by the closed-loop check and the '
-               'controller instead of PD on y along the plan)',
-    'q_weight': '1/rad^2, LQR cost of joint-angle error',
-    'dq_weight': 's^2/rad^2, LQR cost of joint-rate error',
-    'torque_weight': '1/(N m)^2, LQR cost of the torque the feedback adds',
-    'regularization': 'LQR cost of the task acceleration itself (keeps the '
-                      'problem well posed where torque costs nothing)',
-}
-
-REFINE_DESCRIPTIONS = {     # refine.* (goal level 4 only)
-    'interval': 's, each optimized torque is held this long',
-    'substeps': 'RK4 steps per interval in the final solve',
-    'coarse_substeps': 'RK4 steps per interval in the first solves '
-                       '(cheaper; the final solve uses substeps)',
-    'torque_margin': 'fraction of each torque limit the optimized motion '
-                     'leaves to feedback, in [0, 1)',
-    'rate_weight': 's^2/rad^2, cost weight of the absolute link rates',
-    'tolerance': "IPOPT's convergence tolerance",
-    'max_iterations': 'IPOPT iterations per solve',
-    'threads': "threads evaluating the intervals' derivatives",
-    'feasible_tolerance': 'rad and rad/s: a solve stops at the first '
-                          'iterate whose knot defects are all below this '
-                          '(0 = run IPOPT to its own optimality test)',
-    'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
-               'the base within +-2 pi (the COM rises once)',
-    'linear_duration': 's, horizon of the straight-line guess',
-    'guesses': "warm starts tried in order: 'search' (the search's plan) "
-               "and 'linear' (a straight line to the upright)",
-    'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
-                       'motion (0 = none)',
-    'stage_tolerance': 'rad and rad/s: knot defects at which the first '
-                       'solves stop (they only warm-start the next)',
-    'bound_margin': 'rad kept inside the unwound bounds for the tracking '
-                    'error',
-}
-BALANCE_DESCRIPTIONS = {    # balance.* (goal level 4 only)
-    'hold_time': 's of balancing after the plan in the closed-loop check',
-    'hold_region': 'rad and rad/s: the controller balances while every '
-                   '|q_i - q_i*| and |q_i\'| stays below this',
-    'q_weight': '1/rad^2, LQR cost of joint-angle error (plan and hold)',
-    'dq_weight': 's^2/rad^2, LQR cost of joint-rate error',
-    'torque_weight': '1/(N m)^2, LQR cost of feedback torque',
-}
-
-GAIN_DESCRIPTIONS = {
-    'kp': '1/s^2, PD on the task coordinates y (closed-loop check)',
-    'kd': '1/s, PD on y',
-    'kp_joint': '1/s^2, null-space PD toward the planned actuated joints',
-    'kd_joint': '1/s, null-space PD toward the planned actuated joints',
-    'feedforward': "add the plan's torque as feed-forward",
-    'damping': 'lambda of the damped pseudo-inverse of Jbar near rank loss',
-}
-
-# request field -> SearchOptions field (0 in the request = node parameter)
-REQUEST_OVERRIDES = ('depth_limit', 'actions_per_dim', 'nodes_per_depth',
-                     'step_duration', 'pruning_alpha', 'torque_margin')
-
-
-def _ros_value(x):
-    if isinstance(x, tuple):
-        return [v if isinstance(v, str) else float(v) for v in x]
-    return x
-
 
 class PlannerNode(Node):
-    def __init__(self):
-        super().__init__('planner')
+    def __init__(self, **kwargs):
+        super().__init__('planner', **kwargs)
         t0 = time.monotonic()
         self.robot = Robot(declare_robot(self))
         self.chain = kernels.chain_params(self.robot)
         self._busy = BusySlot()
         self._stopping = False
-        self.declare_parameter(
-            'seed', 0, ParameterDescriptor(
-                description='seed used when a request leaves it at 0'))
-        self.declare_parameter(
-            'attempts', 3, ParameterDescriptor(
-                description='searches with seeds seed, seed+1, ... until one '
-                            'plan passes both checks, within the time budget'))
-        self.publisher = self.create_publisher(
-            SwingUpPlan, 'plan',
-            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       reliability=ReliabilityPolicy.RELIABLE))
-        # check the parameters now, so a bad config fails at start-up, and
+        # a bad config fails at start-up, naming the parameter
+        self._values = declare(self, PLANNER_PARAMETERS)
+        self.options: NodeOptions = node_options(self._values)
+        watch(self, PLANNER_PARAMETERS, self._apply)
+        self.publisher = self.create_publisher(SwingUpPlan, 'plan',
+                                               latched())
         # compile before serving: a request is answered as fast as the next
-        self._defaults()
-        self._balance_options()
         t_warm = time.monotonic()
-        self._warm_up()
+        warm_up(self.robot, self.options.search, self.options.balance,
+                self.chain, log=self.get_logger().info)
         t_warm = time.monotonic() - t_warm
         group = ReentrantCallbackGroup()
         self.service = self.create_service(
@@ -224,96 +88,17 @@ class PlannerNode(Node):
             f'(service and action; node ready in '
             f'{time.monotonic() - t0:.2f} s, kernels {t_warm:.2f} s)')
 
-    def _declare_group(self, prefix, obj, descriptions):
-        values = {}
-        for f in fields(obj):
-            if f.name not in descriptions:
-                continue
-            name = f'{prefix}.{f.name}'
-            if not self.has_parameter(name):
-                self.declare_parameter(
-                    name, _ros_value(getattr(obj, f.name)),
-                    ParameterDescriptor(description=descriptions[f.name]))
-            values[f.name] = self.get_parameter(name).value
-        return values
-
-    def _defaults(self):
-        """(SearchOptions, VerifyOptions) from the node's parameters."""
-        goal = GoalSpec(**self._declare_group('goal', GoalSpec(),
-                                              GOAL_DESCRIPTIONS))
-        search = self._declare_group('search', NODE_DEFAULTS,
-                                     SEARCH_DESCRIPTIONS)
-        search['action_half_width'] = tuple(search['action_half_width'])
-        opts = NODE_DEFAULTS.with_overrides(goal=goal, **search).validate()
-        gains = TrackingGains(**self._declare_group(
-            'verify.gains', TrackingGains(), GAIN_DESCRIPTIONS))
-        feedback = FeedbackOptions(**self._declare_group(
-            'feedback', FeedbackOptions(), FEEDBACK_DESCRIPTIONS))
-        verify = VerifyOptions(gains=gains, feedback=feedback,
-                               **self._declare_group(
-                                   'verify', VerifyOptions(),
-                                   VERIFY_DESCRIPTIONS)).validate()
-        return opts, verify
-
-    def _balance_options(self) -> BalanceOptions:
-        """BalanceOptions (goal level 4) from the node's parameters."""
-        shooting = ShootingOptions(**self._declare_group(
-            'refine', ShootingOptions(), REFINE_DESCRIPTIONS))
-        refine = self._declare_group('refine', RefineOptions(),
-                                     REFINE_DESCRIPTIONS)
-        refine['guesses'] = tuple(refine['guesses'])
-        return BalanceOptions(
-            refine=RefineOptions(shooting=shooting, **refine),
-            **self._declare_group('balance', BalanceOptions(),
-                                  BALANCE_DESCRIPTIONS)).validate()
-
-    def _warm_up(self):
-        """Compile the kernels now (or load them from numba's cache, filled
-        by ``make setup``), not on the first request."""
-        kernels.warm_up(self.chain)
-        opts, _ = self._defaults()
-        if opts.goal.level >= LEVEL_BALANCED:
-            # the refinement's compiled functions (built once per robot)
-            refine = self._balance_options().refine
-            for substeps in {refine.shooting.substeps,
-                             refine.coarse_substeps}:
-                IntervalFunctions(self.robot, refine.shooting.interval,
-                                  substeps, log=self.get_logger().info)
-
-    def options_for(self, req):
-        """(q0, dq0, SearchOptions, seed, VerifyOptions) for a request, or
-        ValueError naming the bad field."""
-        opts, verify = self._defaults()
-        q0, dq0 = validate_start(self.robot, list(req.start_position),
-                                 list(req.start_velocity))
-        overrides = {}
-        for name in REQUEST_OVERRIDES:
-            value = getattr(req, name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f'{name}: must be finite, got {value}')
-            if value < 0:
-                raise ValueError(f'{name}: must be >= 0 (0 = node default), '
-                                 f'got {value}')
-            if value != 0:
-                overrides[name] = value
-        t = req.max_planning_time
-        if not math.isfinite(t) or t < 0:
-            raise ValueError(f'max_planning_time: must be >= 0 s (0 = node '
-                             f'default), got {t}')
-        if t > 0:
-            overrides['max_time'] = t
-        if req.goal_level != 0:
-            if req.goal_level not in (1, 2, 3, 4):
-                raise ValueError(f'goal_level: must be 0 (default), 1, 2, 3 '
-                                 f'or 4, got {req.goal_level}')
-            overrides['goal'] = GoalSpec(**{**opts.goal.__dict__,
-                                            'level': int(req.goal_level)})
+    def _apply(self, name, value):
+        """A parameter set at run time: taken (from the next request on) if
+        the options stay valid with it, else refused saying why."""
+        values = {**self._values, name: value}
         try:
-            opts = opts.with_overrides(**overrides).validate()
+            options = node_options(values)
         except ValueError as exc:
-            raise ValueError(str(exc)) from None
-        seed = int(req.seed) or int(self.get_parameter('seed').value)
-        return q0, dq0, opts, seed, verify
+            return str(exc).split(': ', 1)[-1] if str(exc).startswith(
+                name + ':') else str(exc)
+        self._values, self.options = values, options
+        return None
 
     # -- the service ---------------------------------------------------------
     def on_request(self, req, resp):
@@ -393,23 +178,21 @@ class PlannerNode(Node):
             return out
 
     def _plan(self, req, resp, should_stop, progress):
+        node = self.options    # (a run-time change applies to the next one)
         try:
-            q0, dq0, opts, seed, verify = self.options_for(req)
+            request = options_for(req, self.robot, node)
         except ValueError as exc:
             resp.success = False
             resp.error_code = ERROR_INVALID_REQUEST
             resp.message = f'invalid request: {exc}'
             self.get_logger().warning(resp.message)
             return resp
-        self.get_logger().info(
-            f'planning from q0={np.round(q0, 3).tolist()} to level '
-            f'{opts.goal.level} (seed {seed}, at most {opts.max_time:.1f} s)')
-        attempts = int(self.get_parameter('attempts').value)
-        outcome = plan_swing_up(self.robot, q0, dq0, opts, seed=seed,
-                                verify=verify, params=self.chain,
+        self.get_logger().info(describe(request))
+        outcome = plan_swing_up(self.robot, request.q0, request.dq0,
+                                request.search, seed=request.seed,
+                                verify=node.verify, params=self.chain,
                                 should_stop=should_stop,
-                                attempts=max(1, attempts),
-                                balance=self._balance_options(),
+                                attempts=node.attempts, balance=node.balance,
                                 log=self.get_logger().info,
                                 progress=progress)
         resp.success = outcome.success
@@ -419,9 +202,10 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(),
                         frame_id='pivot')
         if outcome.plan is not None:
-            resp.plan = plan_to_msg(self.robot, outcome, seed=outcome.seed,
-                                    header=header, verify_step=verify.fine_step,
-                                    segment_tolerance=verify.segment_tolerance)
+            resp.plan = plan_to_msg(
+                self.robot, outcome, seed=outcome.seed, header=header,
+                verify_step=node.verify.fine_step,
+                segment_tolerance=node.verify.segment_tolerance)
         # two call sites: rclpy refuses a call site whose severity changes
         # between calls ("Logger severity cannot be changed between calls")
         said = f'in {outcome.planning_time:.2f} s: {outcome.message}'
@@ -441,7 +225,7 @@ def _spin(node):
 
 
 def _close(node):
-    node._stopping = True   # a search in progress stops at its next depth
+    node._stopping = True   # a search in progress stops at its next piece
     node.destroy_node()
 
 

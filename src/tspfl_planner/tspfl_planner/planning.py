@@ -23,7 +23,8 @@ from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
 from tspfl_core.model import Robot
 from tspfl_core.simulator import period_steps
 
-# Outcome codes; the same values as tspfl_msgs/srv/PlanSwingUp ERROR_*.
+# Outcome codes; the same values as tspfl_msgs/srv/PlanSwingUp ERROR_*
+# (test/test_planner_requests.py compares them with the generated classes).
 ERROR_NONE = 0
 ERROR_INVALID_REQUEST = 1
 ERROR_BUSY = 2
@@ -75,10 +76,23 @@ class PlanOutcome:
     seed: int = 0                      # the seed of the returned plan
 
 
+#: rad, the largest |q_i| of a start state (16 turns: a chain that has
+#: wound its joints a few turns re-plans from where it is; beyond this the
+#: search's arithmetic on unwound angles means nothing)
+MAX_START_ANGLE = 100.0
+#: rad/s, the largest |q_i'| of a start state (four times the fastest joint
+#: of a level-1 plan; the integrator's steps shrink with the speed)
+MAX_START_SPEED = 100.0
+
+
 def validate_start(robot: Robot, q0, dq0):
-    """Start state from a request: empty = rest; wrong size or NaN refused."""
+    """Start state from a request: empty = rest; wrong size, NaN or inf, or
+    a value beyond MAX_START_ANGLE / MAX_START_SPEED refused (ValueError
+    naming start_position or start_velocity)."""
     out = []
-    for name, x in (('start_position', q0), ('start_velocity', dq0)):
+    for name, x, bound, unit in (
+            ('start_position', q0, MAX_START_ANGLE, 'rad'),
+            ('start_velocity', dq0, MAX_START_SPEED, 'rad/s')):
         x = np.zeros(robot.n) if x is None or len(x) == 0 else \
             np.asarray(x, dtype=float)
         if x.shape != (robot.n,):
@@ -86,6 +100,10 @@ def validate_start(robot: Robot, q0, dq0):
                              f'{robot.pattern} (or none), got {x.size}')
         if not np.all(np.isfinite(x)):
             raise ValueError(f'{name}: holds NaN or inf')
+        if np.any(np.abs(x) > bound):
+            i = int(np.argmax(np.abs(x)))
+            raise ValueError(f'{name}: every |value| must be at most '
+                             f'{bound:g} {unit}, got {x[i]:g} (joint {i})')
         out.append(x)
     return out
 
@@ -112,6 +130,15 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     ``log`` gets one-line notes (e.g. a first compile of the refinement's
     functions).
 
+    ``opts.max_time`` bounds the whole request, the checks included: the
+    search stops within a piece of a depth once it is up (``search``), and
+    the phases after it are stopped where they poll ``should_stop`` (the
+    segment check per segment, the closed-loop check every 50 control
+    periods, the feedback design, the refinement per iteration). A request
+    whose time ran out is answered ERROR_TIMEOUT, its message saying
+    'timed out' and where (without a plan when the time ran out after the
+    search).
+
     ``should_stop()`` (optional) cancels: polled within the search's depths,
     between the phases and within the checks and the feedback design. A
     cancelled request is answered ERROR_NO_PLAN, its message saying
@@ -130,6 +157,7 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     if attempts < 1:
         raise ValueError(f'attempts: must be >= 1, got {attempts}')
     outcome, used = None, seed
+    budget = _Budget(should_stop, t0 + opts.max_time)
     for k in range(attempts):
         left = opts.max_time - (time.perf_counter() - t0)
         if k > 0 and (left <= 0.0 or (should_stop and should_stop())):
@@ -143,15 +171,30 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
             if opts.goal.level >= LEVEL_BALANCED:
                 outcome = _attempt_balanced(robot, q0, dq0, sub, used,
                                             verify, balance, params,
-                                            should_stop, log, hook)
+                                            budget, log, hook)
             else:
                 outcome = _attempt(robot, q0, dq0, sub, used, verify,
-                                   params, should_stop, hook)
+                                   params, budget, hook)
         except Cancelled as exc:
-            outcome = PlanOutcome(False, ERROR_NO_PLAN, f'cancelled {exc}',
-                                  None, 0)
+            if budget.expired and not budget.cancelled:
+                outcome = PlanOutcome(
+                    False, ERROR_TIMEOUT, f'timed out after '
+                    f'{time.perf_counter() - t0:.2f} s (budget '
+                    f'{opts.max_time:g} s) {exc}', None, 0)
+            else:
+                outcome = PlanOutcome(False, ERROR_NO_PLAN,
+                                      f'cancelled {exc}', None, 0)
             break
-        if outcome.success:
+        if budget.expired and not budget.cancelled and not outcome.success:
+            # a phase that stops on should_stop without raising (the
+            # search, the refinement): out of time, not cancelled
+            outcome.code = ERROR_TIMEOUT
+            if outcome.message.startswith('cancelled'):
+                outcome.message = (
+                    f'timed out after {time.perf_counter() - t0:.2f} s '
+                    f'(budget {opts.max_time:g} s)'
+                    + outcome.message[len('cancelled'):])
+        if outcome.success or budget.expired or budget.cancelled:
             break
     outcome.planning_time = time.perf_counter() - t0
     if used != seed:
@@ -159,6 +202,25 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
             f'{outcome.message}'
     outcome.seed = used
     return outcome
+
+
+class _Budget:
+    """``should_stop`` for the phases of a request: true once the caller's
+    ``should_stop()`` is (``cancelled``) or the clock has passed
+    ``deadline`` (``expired``)."""
+
+    def __init__(self, should_stop, deadline: float):
+        self.should_stop, self.deadline = should_stop, deadline
+        self.cancelled = self.expired = False
+
+    def __call__(self) -> bool:
+        if self.should_stop is not None and self.should_stop():
+            self.cancelled = True
+            return True
+        if time.perf_counter() > self.deadline:
+            self.expired = True
+            return True
+        return False
 
 
 def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
@@ -238,6 +300,22 @@ def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
     return PlanOutcome(a.code == 'ok', code, a.message, a.plan, a.level,
                        segments=a.segments, closed_loop=a.closed_loop,
                        planning_time=time.perf_counter() - t0)
+
+
+def warm_up(robot: Robot, opts: SearchOptions, balance: BalanceOptions,
+            params: Optional[kernels.ChainParams] = None, log=None) -> None:
+    """Compile what a request runs now (or load it from numba's cache,
+    filled by ``make setup``), not on the first request: the batch kernels
+    and, when ``opts.goal.level`` is 4, the refinement's compiled interval
+    functions (built once per robot; ``log`` gets their notes)."""
+    kernels.warm_up(params or kernels.chain_params(robot))
+    if opts.goal.level >= LEVEL_BALANCED:
+        from tspfl_planner.shooting import IntervalFunctions
+        refine = balance.refine
+        for substeps in sorted({refine.shooting.substeps,
+                                refine.coarse_substeps}):
+            IntervalFunctions(robot, refine.shooting.interval, substeps,
+                              log=log)
 
 
 def add_feedback(robot: Robot, plan: Plan, verify: VerifyOptions,

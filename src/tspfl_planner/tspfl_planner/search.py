@@ -41,7 +41,20 @@ from tspfl_core.model import Robot
 #: in a few tens of ms at the speeds of a swing-up)
 GOAL_CHECK_PERIOD = 0.005
 
+#: most children a depth may hold, B N^p (SearchOptions.validate)
+MAX_CHILDREN_PER_DEPTH = 50_000_000
 
+#: nodes whose PFL maps are computed at once: a depth with more is done in
+#: pieces of this many, the clock and ``should_stop`` checked between them
+NODE_CHUNK = 4096
+
+#: children simulated in one kernel call at least and at most: a larger
+#: batch is simulated in pieces, sized to take about CHUNK_SECONDS each on
+#: the rate of the piece before, the clock and ``should_stop`` checked
+#: between them (each child is simulated alone: the pieces give the same
+#: children as one call)
+MIN_CHUNK, MAX_CHUNK = 512, 65536
+CHUNK_SECONDS = 0.05
 
 @dataclass(frozen=True)
 class SearchOptions:
@@ -122,8 +135,10 @@ class SearchOptions:
             bad('nodes_per_depth', 'must be 0 (= K N^p) or in 1..1000000')
         if not (np.isfinite(self.branching) and 0 < self.branching <= 1000):
             bad('branching', 'must be in (0, 1000]')
-        if self.leaves_per_depth * self.actions_per_dim ** self.task_dim > 5e7:
-            bad('nodes_per_depth', 'gives more than 5e7 children per depth')
+        if self.leaves_per_depth * self.actions_per_dim ** self.task_dim > \
+                MAX_CHILDREN_PER_DEPTH:
+            bad('nodes_per_depth', f'gives more than '
+                f'{MAX_CHILDREN_PER_DEPTH:.0e} children per depth')
         for name, lo, hi in (('step_duration', 0.0, 5.0),
                              ('substep', 0.0, 1.0),
                              ('max_time', 0.0, 86400.0)):
@@ -335,8 +350,7 @@ def _join(parts, simulated: int) -> _Children:
 LAZY_MIN_SAMPLE = 256
 
 
-def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
-                    assess) -> _Children:
+def _evaluate_depth(opts: SearchOptions, B: int, u, evaluate) -> _Children:
     """Simulate the children of one depth and assess them.
 
     evaluation='all' (the paper's Algorithm 1) simulates every child.
@@ -353,9 +367,9 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
     ways in which 'lazy' differs from 'all'. At real depths 'lazy' keeps
     238-242 of the 242 children 'all' keeps (``test_search.py``).
 
-    ``simulate(idx)`` runs ``kernels.simulate_batch`` on candidates ``idx``;
-    ``assess(idx, q, dq, goal_time, counts)`` gives the :class:`_Children`
-    of those within the constraints. Each batch is assessed once.
+    ``evaluate(idx)`` simulates candidates ``idx`` and gives the
+    :class:`_Children` of those within the constraints (in pieces, see
+    :class:`_DepthWatch`); each child is evaluated once.
     """
     C = u.size
     order = (np.argsort(-u, kind='stable') if opts.evaluation == 'lazy'
@@ -367,9 +381,7 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
         # the first batch runs even when empty: the arrays get their shapes
         batch = order[pos:pos + chunk]
         pos += batch.size
-        q_b, dq_b, ok_b, gt_b, cnt_b = simulate(batch)
-        kids = assess(batch[ok_b], q_b[ok_b], dq_b[ok_b], gt_b[ok_b],
-                      cnt_b[ok_b])
+        kids = evaluate(batch)
         parts.append(kids)
         if pos >= C or np.any(kids.levels >= opts.goal.level):
             return _join(parts, pos)
@@ -387,7 +399,12 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, simulate,
 
 
 class _Stopped(Exception):
-    """``should_stop()`` answered true between two batches of a depth."""
+    """The search stops within a depth: ``reason`` 'timeout' (max_time ran
+    out) or 'cancelled' (``should_stop()`` answered true)."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
 
 
 def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
@@ -395,10 +412,14 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
            should_stop=None, progress=None) -> SearchResult:
     """Run Algorithm 1 from (q0, dq0); same seed, same result.
 
-    ``should_stop()`` (optional) is polled before each depth and after each
-    batch of children within one, to cancel (a batch takes milliseconds to
-    a few tenths of a second). ``progress`` (optional) is called with a
-    ``progress.PlanProgress`` (phase 'search') after each batch.
+    ``opts.max_time`` (s of wall time from this call) and ``should_stop()``
+    (optional, to cancel) are checked before each depth, between the
+    pieces of NODE_CHUNK nodes whose PFL maps a depth computes, and between
+    the pieces (about CHUNK_SECONDS each) in which its children are
+    simulated: the search ends within a piece of either once the time is
+    up, with stop_reason 'timeout' and the path to the best leaf of the
+    last whole depth. ``progress`` (optional) is called with a
+    ``progress.PlanProgress`` (phase 'search') after each piece.
     """
     opts.validate()
     t_start = time.perf_counter()
@@ -441,8 +462,9 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     tree = []
     best = None
     message, reason = '', ''
+    deadline = t_start + opts.max_time
     for depth in range(1, opts.depth_limit + 1):
-        if time.perf_counter() - t_start > opts.max_time:
+        if time.perf_counter() > deadline:
             message = (f'timed out after {opts.max_time:.1f} s at depth '
                        f'{depth - 1}')
             reason = 'timeout'
@@ -450,60 +472,50 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
         if should_stop is not None and should_stop():
             message, reason = 'cancelled', 'cancelled'
             break
-        maps = kernels.node_maps(p, q, dq, point=point, coords=coords,
-                                 law=opts.law, damping=opts.damping)
-        if opts.action_grid == 'least_torque':
-            v = maps.least_torque_actions()[:, None, :] + offsets[None]
-        elif opts.action_grid == 'feasible':
-            # centred on the least-torque action and stretched, per node and
-            # task axis, to the extent the torque limits allow along it
-            # (action_half_width is then a fraction of that extent)
-            centre = maps.least_torque_actions()
-            rest = np.abs(np.einsum('blp,bp->bl', maps.G, centre) + maps.g)
-            room = np.maximum(limits - rest, 0.0)[:, :, None]
-            extent = np.min(room / np.maximum(np.abs(maps.G), 1e-12), axis=1)
-            v = centre[:, None, :] + offsets[None] * extent[:, None, :]
-        else:
-            v = np.broadcast_to(offsets, (q.shape[0],) + offsets.shape)
-        tau_a = np.einsum('blp,bap->bal', maps.G, v) + maps.g[:, None, :]
-        feasible = np.all(np.abs(tau_a) <= limits, axis=2)
-        stats.candidates += feasible.size
-        parent, action = np.nonzero(feasible)
-        stats.children_feasible += parent.size
-        tau = np.zeros((parent.size, n))
-        tau[:, p.actuated] = tau_a[parent, action]
-        # Algorithm 2's uniform draws, one per child, before any simulation
-        u = rng.uniform(size=parent.size)
-        # (the arrays are bound now: the names change at the next depth)
         watch = _DepthWatch(stats, depth, opts.depth_limit, t_start,
-                            should_stop, progress)
-        simulate = watch.simulated(
-            lambda idx, q=q, dq=dq, parent=parent, tau=tau:
-            kernels.simulate_batch(
-                p, q[parent[idx]], dq[parent[idx]], tau[idx],
-                duration=opts.step_duration, substep=opts.substep,
-                integrator=opts.integrator, tolerance=opts.tolerance,
-                angle_step=opts.substep_angle, lower=lower, upper=upper,
-                max_speed=opts.max_joint_speed or np.inf, goal=goal_test,
-                goal_dt=GOAL_CHECK_PERIOD))
-        assess = watch.assessed(
-            lambda idx, q_new, dq_new, goal_time, counts,
-            wind=winding[parent]:
-            _assess(p, opts, aim, idx, q_new, dq_new, goal_time, counts,
-                    wind[idx], e_goal, r_straight))
+                            deadline, should_stop, progress)
         try:
-            kids = _evaluate_depth(opts, B, u, simulate, assess)
-        except _Stopped:
+            v, tau_a, feasible = _candidates(p, opts, q, dq, point, coords,
+                                             offsets, limits, watch)
+            stats.candidates += feasible.size
+            parent, action = np.nonzero(feasible)
+            stats.children_feasible += parent.size
+            # Algorithm 2's uniform draws, one per child, before any
+            # simulation
+            u = rng.uniform(size=parent.size)
+            # (the arrays are bound now: the names change at the next depth)
+            simulate = (
+                lambda idx, q=q, dq=dq, parent=parent, action=action,
+                tau_a=tau_a: kernels.simulate_batch(
+                    p, q[parent[idx]], dq[parent[idx]],
+                    _torques(n, p.actuated, tau_a, parent[idx],
+                             action[idx]),
+                    duration=opts.step_duration, substep=opts.substep,
+                    integrator=opts.integrator, tolerance=opts.tolerance,
+                    angle_step=opts.substep_angle, lower=lower, upper=upper,
+                    max_speed=opts.max_joint_speed or np.inf,
+                    goal=goal_test, goal_dt=GOAL_CHECK_PERIOD))
+            assess = (
+                lambda idx, q_new, dq_new, goal_time, counts,
+                wind=winding[parent]:
+                _assess(p, opts, aim, idx, q_new, dq_new, goal_time, counts,
+                        wind[idx], e_goal, r_straight))
+            kids = _evaluate_depth(opts, B, u, watch.evaluator(simulate,
+                                                               assess))
+        except _Stopped as stop:
             stats.children_simulated += watch.children
-            message, reason = 'cancelled', 'cancelled'
+            reason = stop.reason
+            message = 'cancelled' if reason == 'cancelled' else (
+                f'timed out after {opts.max_time:.1f} s at depth '
+                f'{depth - 1} (within depth {depth})')
             break
         stats.children_simulated += kids.simulated
         if kids.idx.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
             reason = 'no_children'
             break
-        parent, action, tau = (parent[kids.idx], action[kids.idx],
-                               tau[kids.idx])
+        parent, action = parent[kids.idx], action[kids.idx]
+        tau = _torques(n, p.actuated, tau_a, parent, action)
         u = u[kids.idx]
         q_new, dq_new, wind_new = kids.q, kids.dq, kids.wind
         goal_time, counts, levels = kids.goal_time, kids.counts, kids.levels
@@ -551,49 +563,114 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
                  np.asarray(dq0, float), stats, message, reason, r_straight)
 
 
-class _DepthWatch:
-    """Wraps one depth's ``simulate`` and ``assess`` (see
-    :func:`_evaluate_depth`): after each batch, reports progress and raises
-    :class:`_Stopped` when ``should_stop()`` says so."""
+def _candidates(p, opts, q, dq, point, coords, offsets, limits, watch):
+    """The actions of every node of a depth (nodes, N^p, p), their actuated
+    torques (nodes, N^p, l) and which are within the limits: in pieces of
+    NODE_CHUNK nodes, ``watch.check()`` between them."""
+    parts = []
+    for start in range(0, max(q.shape[0], 1), NODE_CHUNK):
+        if start:
+            watch.check()
+        qc, dqc = q[start:start + NODE_CHUNK], dq[start:start + NODE_CHUNK]
+        maps = kernels.node_maps(p, qc, dqc, point=point, coords=coords,
+                                 law=opts.law, damping=opts.damping)
+        if opts.action_grid == 'least_torque':
+            v = maps.least_torque_actions()[:, None, :] + offsets[None]
+        elif opts.action_grid == 'feasible':
+            # centred on the least-torque action and stretched, per node and
+            # task axis, to the extent the torque limits allow along it
+            # (action_half_width is then a fraction of that extent)
+            centre = maps.least_torque_actions()
+            rest = np.abs(np.einsum('blp,bp->bl', maps.G, centre) + maps.g)
+            room = np.maximum(limits - rest, 0.0)[:, :, None]
+            extent = np.min(room / np.maximum(np.abs(maps.G), 1e-12), axis=1)
+            v = centre[:, None, :] + offsets[None] * extent[:, None, :]
+        else:
+            v = np.broadcast_to(offsets, (qc.shape[0],) + offsets.shape)
+        tau_a = np.einsum('blp,bap->bal', maps.G, v) + maps.g[:, None, :]
+        parts.append((v, tau_a))
+    if len(parts) == 1:
+        v, tau_a = parts[0]
+    else:
+        v = np.concatenate([a for a, _ in parts])
+        tau_a = np.concatenate([b for _, b in parts])
+    return v, tau_a, np.all(np.abs(tau_a) <= limits, axis=2)
 
-    def __init__(self, stats, depth, depth_limit, t_start, should_stop,
-                 progress):
+
+def _torques(n, actuated, tau_a, parent, action):
+    """(C, n) torques of candidates (parent, action): 0 on passive joints."""
+    tau = np.zeros((parent.size, n))
+    tau[:, actuated] = tau_a[parent, action]
+    return tau
+
+
+class _DepthWatch:
+    """One depth's clock, cancel and progress (see :func:`_evaluate_depth`):
+    :meth:`evaluator` simulates and assesses a batch of children in pieces
+    (MIN_CHUNK to MAX_CHUNK children, about CHUNK_SECONDS each), reports
+    progress after each, and before each but the depth's first raises
+    :class:`_Stopped` when the deadline has passed or ``should_stop()``
+    says so (a depth's last piece is followed by the check before the next
+    depth)."""
+
+    def __init__(self, stats, depth, depth_limit, t_start, deadline,
+                 should_stop, progress):
         self.stats, self.depth, self.depth_limit = stats, depth, depth_limit
-        self.t_start, self.should_stop = t_start, should_stop
+        self.t_start, self.deadline = t_start, deadline
+        self.should_stop = should_stop
         self.progress = progress
         self.children = 0             # simulated at this depth so far
         self.best_metric = NAN
         self.goal_distance = NAN
+        self.chunk = MIN_CHUNK
 
-    def simulated(self, simulate):
+    def check(self):
+        """Raise :class:`_Stopped` past the deadline or when cancelled."""
+        if time.perf_counter() > self.deadline:
+            raise _Stopped('timeout')
+        if self.should_stop is not None and self.should_stop():
+            raise _Stopped('cancelled')
+
+    def evaluator(self, simulate, assess):
         def run(idx):
-            out = simulate(idx)
-            self.children += idx.size
-            return out
+            parts = []
+            pos = 0
+            while True:
+                if self.children:     # (not before the depth's first piece)
+                    self.check()
+                piece = idx[pos:pos + self.chunk]
+                t0 = time.perf_counter()
+                q, dq, ok, goal_time, counts = simulate(piece)
+                took = time.perf_counter() - t0
+                pos += piece.size
+                self.children += piece.size
+                kids = assess(piece[ok], q[ok], dq[ok], goal_time[ok],
+                              counts[ok])
+                parts.append(kids)
+                self._report(kids)
+                if pos >= idx.size:
+                    break
+                rate = piece.size / max(took, 1e-6)
+                self.chunk = int(min(MAX_CHUNK, max(
+                    MIN_CHUNK, rate * CHUNK_SECONDS)))
+            return parts[0] if len(parts) == 1 else _join(parts, 0)
         return run
 
-    def assessed(self, assess):
-        def run(*args):
-            kids = assess(*args)
-            if self.progress is not None:
-                if kids.cost.size:
-                    self.best_metric = _least(self.best_metric,
-                                              np.min(kids.cost))
-                if kids.y.shape[0]:
-                    self.goal_distance = _least(
-                        self.goal_distance,
-                        np.min(np.abs(wrap(kids.y[:, 0] - np.pi))))
-                report(self.progress, phase='search', depth=self.depth,
-                       depth_limit=self.depth_limit,
-                       best_metric=self.best_metric,
-                       goal_distance=self.goal_distance,
-                       children_simulated=(self.stats.children_simulated
-                                           + self.children),
-                       elapsed=time.perf_counter() - self.t_start)
-            if self.should_stop is not None and self.should_stop():
-                raise _Stopped()
-            return kids
-        return run
+    def _report(self, kids):
+        if self.progress is None:
+            return
+        if kids.cost.size:
+            self.best_metric = _least(self.best_metric, np.min(kids.cost))
+        if kids.y.shape[0]:
+            self.goal_distance = _least(
+                self.goal_distance,
+                np.min(np.abs(wrap(kids.y[:, 0] - np.pi))))
+        report(self.progress, phase='search', depth=self.depth,
+               depth_limit=self.depth_limit, best_metric=self.best_metric,
+               goal_distance=self.goal_distance,
+               children_simulated=(self.stats.children_simulated
+                                   + self.children),
+               elapsed=time.perf_counter() - self.t_start)
 
 
 def _least(a: float, b) -> float:
