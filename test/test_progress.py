@@ -126,25 +126,49 @@ def test_search_reports_each_batch_and_is_unchanged_by_the_hook(acrobot):
 
 
 def test_search_stops_within_a_depth(acrobot):
-    """should_stop is polled after each batch: a search asked to stop
-    after the first batch of a depth simulates no more of it."""
+    """should_stop is polled between the pieces a depth's children are
+    simulated in: a search asked to stop after the first piece of a depth
+    simulates no more of it."""
     from tspfl_planner.search import search
     z = np.zeros(2)
-    depths = []
+    reports = []
 
     def stop():
-        return bool(depths) and depths[-1] >= 3
+        return bool(reports) and reports[-1].depth >= 3
     # lazy evaluation with many leaves: 21 children at depth 1, 441 at
     # depth 2, 9261 at depth 3, simulated in batches of 2000
     opts = _opts(nodes_per_depth=2000, actions_per_dim=21)
     res = search(acrobot, z, z, opts, seed=1, should_stop=stop,
-                 progress=lambda p: depths.append(p.depth))
+                 progress=reports.append)
     assert res.stop_reason == 'cancelled' and res.message == 'cancelled'
     assert res.stats.depth_reached == 2 and not res.found
-    assert depths.count(3) == 1                     # one batch of depth 3
-    assert res.stats.children_simulated == 21 + 441 + 2000
+    depths = [p.depth for p in reports]
+    assert depths.count(3) == 1                     # one piece of depth 3
+    # what the last report said is what was simulated: less than the
+    # first batch of depth 3
+    assert res.stats.children_simulated == reports[-1].children_simulated
+    assert 21 + 441 < res.stats.children_simulated < 21 + 441 + 2000
     assert res.stats.children_feasible > res.stats.children_simulated
     assert res.q.shape == (3, 2)       # the path to the best leaf so far
+
+
+def test_search_ends_within_a_depth_when_its_time_is_up(acrobot):
+    """max_time is checked between the pieces of a depth: with N = 101 and
+    every child kept, depth 2 holds 10^4 children (a fraction of a second)
+    and depth 3 10^6 (ten seconds and more): a 2 s search ends within
+    depth 3, and the answer says so."""
+    from tspfl_planner.search import search
+    z = np.zeros(2)
+    reports = []
+    opts = _opts(nodes_per_depth=90000, actions_per_dim=101,
+                 evaluation='all', max_time=2.0)
+    res = search(acrobot, z, z, opts, seed=1, progress=reports.append)
+    assert res.stop_reason == 'timeout' and not res.found
+    assert 'timed out' in res.message and 'within depth' in res.message
+    last = res.stats.depth_reached + 1         # the depth cut short
+    assert reports[-1].depth == last
+    assert res.stats.children_simulated < res.stats.children_feasible
+    assert res.q.shape == (last, 2)
 
 
 def test_planner_reports_every_phase_and_attempts(acrobot):

@@ -577,4 +577,6 @@ def warm_up(p: ChainParams) -> None:
                        duration=0.01, substep=0.01, integrator=integrator)
     simulate_dense(p, np.zeros(n), np.zeros(n), tau[0], duration=0.01,
                    substeps=1)
+    substep_count(p, np.zeros(n), np.zeros(n), tau[0], duration=0.01,
+                  substep=0.01, angle_step=0.25)
     forward_dynamics_batch(p, np.zeros((1, n)), np.zeros((1, n)), tau)

@@ -228,6 +228,14 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
     t0 = time.perf_counter()
     result = search(robot, q0, dq0, opts, seed=seed, params=params,
                     should_stop=should_stop, progress=progress)
+    if not result.found and (result.stop_reason == 'timeout' or (
+            result.stop_reason == 'cancelled' and should_stop is not None
+            and getattr(should_stop, 'expired', False))):
+        # out of time: answered now, without densifying the best leaf's
+        # path (as long as the search got: it could take longer again)
+        return PlanOutcome(False, ERROR_TIMEOUT, result.message, None,
+                           result.level,
+                           planning_time=time.perf_counter() - t0)
     plan = densify(robot, result, params)
     stats = result.stats
 
@@ -243,9 +251,7 @@ def _attempt(robot, q0, dq0, opts, seed, verify, params, should_stop,
                            planning_time=time.perf_counter() - t0, **kw)
 
     if not result.found:
-        code = ERROR_TIMEOUT if result.stop_reason == 'timeout' \
-            else ERROR_NO_PLAN
-        return done(False, code, result.message)
+        return done(False, ERROR_NO_PLAN, result.message)
     phase('checks', 'the segment check')
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
                           tolerance=verify.segment_tolerance,

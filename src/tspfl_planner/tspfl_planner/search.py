@@ -41,8 +41,9 @@ from tspfl_core.model import Robot
 #: in a few tens of ms at the speeds of a swing-up)
 GOAL_CHECK_PERIOD = 0.005
 
-#: most children a depth may hold, B N^p (SearchOptions.validate)
-MAX_CHILDREN_PER_DEPTH = 50_000_000
+#: most children a depth may hold, B N^p (SearchOptions.validate): a
+#: depth's draws, indices and torques are made for all of them at once
+MAX_CHILDREN_PER_DEPTH = 10_000_000
 
 #: nodes whose PFL maps are computed at once: a depth with more is done in
 #: pieces of this many, the clock and ``should_stop`` checked between them
@@ -53,8 +54,11 @@ NODE_CHUNK = 4096
 #: the rate of the piece before, the clock and ``should_stop`` checked
 #: between them (each child is simulated alone: the pieces give the same
 #: children as one call)
-MIN_CHUNK, MAX_CHUNK = 512, 65536
+MIN_CHUNK, MAX_CHUNK = 32, 65536
 CHUNK_SECONDS = 0.05
+#: children of the first piece of a search (later pieces: sized on the
+#: rate of the piece before, across depths)
+FIRST_CHUNK = 256
 
 @dataclass(frozen=True)
 class SearchOptions:
@@ -350,7 +354,8 @@ def _join(parts, simulated: int) -> _Children:
 LAZY_MIN_SAMPLE = 256
 
 
-def _evaluate_depth(opts: SearchOptions, B: int, u, evaluate) -> _Children:
+def _evaluate_depth(opts: SearchOptions, B: int, u, simulate, assess,
+                    watch: Optional['_DepthWatch'] = None) -> _Children:
     """Simulate the children of one depth and assess them.
 
     evaluation='all' (the paper's Algorithm 1) simulates every child.
@@ -367,12 +372,16 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, evaluate) -> _Children:
     ways in which 'lazy' differs from 'all'. At real depths 'lazy' keeps
     238-242 of the 242 children 'all' keeps (``test_search.py``).
 
-    ``evaluate(idx)`` simulates candidates ``idx`` and gives the
-    :class:`_Children` of those within the constraints (in pieces, see
-    :class:`_DepthWatch`); each child is evaluated once.
+    ``simulate(idx)`` runs ``kernels.simulate_batch`` on candidates ``idx``;
+    ``assess(idx, q, dq, goal_time, counts)`` gives the :class:`_Children`
+    of those within the constraints. Each child is simulated and assessed
+    once: a batch at a time, or with ``watch`` in pieces of it (see
+    :class:`_DepthWatch`).
     """
+    evaluate = _whole(simulate, assess) if watch is None else \
+        watch.evaluator(simulate, assess)
     C = u.size
-    order = (np.argsort(-u, kind='stable') if opts.evaluation == 'lazy'
+    order = (_FallingOrder(u) if opts.evaluation == 'lazy'
              else np.arange(C))
     chunk = B if opts.evaluation == 'lazy' else max(C, 1)
     pos = 0
@@ -396,6 +405,54 @@ def _evaluate_depth(opts: SearchOptions, B: int, u, evaluate) -> _Children:
                 return _join(parts, pos)
         if u_alive.size < B:
             chunk *= 2   # most children fail: fewer, larger batches
+
+
+#: draws sorted at once by :class:`_FallingOrder` (more: as they are read)
+SORT_AT_ONCE = 1 << 17
+
+
+class _FallingOrder:
+    """``np.argsort(-u, kind='stable')``, index by index the same, but for
+    more than SORT_AT_ONCE draws built as it is read: the draws at or above
+    a threshold (chosen so that about 1.5 times the children asked for lie
+    above it; the draws are uniform) sorted alone, then the next ones. A
+    lazy depth reads a few batches of B of its children, not all: sorting
+    ten million draws would take seconds, with no clock check inside."""
+
+    def __init__(self, u):
+        self.u = u
+        if u.size <= SORT_AT_ONCE:
+            self.done = np.argsort(-u, kind='stable')
+            self.rest = np.empty(0, dtype=self.done.dtype)
+        else:
+            self.done = np.empty(0, dtype=np.intp)
+            self.rest = np.arange(u.size)   # ascending: ties keep index order
+        self.threshold = 1.0                # every draw in rest is below it
+
+    def _extend(self, upto: int) -> None:
+        while self.done.size < upto and self.rest.size:
+            need = upto - self.done.size
+            t = self.threshold * max(0.0, 1.0 - 1.5 * need / self.rest.size)
+            take = self.u[self.rest] >= t
+            seg = self.rest[take]
+            seg = seg[np.argsort(-self.u[seg], kind='stable')]
+            self.done = np.concatenate([self.done, seg])
+            self.rest = self.rest[~take]
+            self.threshold = t
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):
+            self._extend(self.u.size if key.stop is None else key.stop)
+        else:
+            self._extend(int(key) + 1)
+        return self.done[key]
+
+
+def _whole(simulate, assess):
+    def run(batch):
+        q, dq, ok, goal_time, counts = simulate(batch)
+        return assess(batch[ok], q[ok], dq[ok], goal_time[ok], counts[ok])
+    return run
 
 
 class _Stopped(Exception):
@@ -463,6 +520,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
     best = None
     message, reason = '', ''
     deadline = t_start + opts.max_time
+    chunk = FIRST_CHUNK
     for depth in range(1, opts.depth_limit + 1):
         if time.perf_counter() > deadline:
             message = (f'timed out after {opts.max_time:.1f} s at depth '
@@ -473,7 +531,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
             message, reason = 'cancelled', 'cancelled'
             break
         watch = _DepthWatch(stats, depth, opts.depth_limit, t_start,
-                            deadline, should_stop, progress)
+                            deadline, should_stop, progress, chunk)
         try:
             v, tau_a, feasible = _candidates(p, opts, q, dq, point, coords,
                                              offsets, limits, watch)
@@ -500,8 +558,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
                 wind=winding[parent]:
                 _assess(p, opts, aim, idx, q_new, dq_new, goal_time, counts,
                         wind[idx], e_goal, r_straight))
-            kids = _evaluate_depth(opts, B, u, watch.evaluator(simulate,
-                                                               assess))
+            kids = _evaluate_depth(opts, B, u, simulate, assess, watch)
         except _Stopped as stop:
             stats.children_simulated += watch.children
             reason = stop.reason
@@ -510,6 +567,7 @@ def search(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int = 0,
                 f'{depth - 1} (within depth {depth})')
             break
         stats.children_simulated += kids.simulated
+        chunk = watch.chunk
         if kids.idx.size == 0:
             message = f'no feasible child at depth {depth}: NO PATH'
             reason = 'no_children'
@@ -614,7 +672,7 @@ class _DepthWatch:
     depth)."""
 
     def __init__(self, stats, depth, depth_limit, t_start, deadline,
-                 should_stop, progress):
+                 should_stop, progress, chunk=FIRST_CHUNK):
         self.stats, self.depth, self.depth_limit = stats, depth, depth_limit
         self.t_start, self.deadline = t_start, deadline
         self.should_stop = should_stop
@@ -622,7 +680,7 @@ class _DepthWatch:
         self.children = 0             # simulated at this depth so far
         self.best_metric = NAN
         self.goal_distance = NAN
-        self.chunk = MIN_CHUNK
+        self.chunk = chunk            # children in the next piece
 
     def check(self):
         """Raise :class:`_Stopped` past the deadline or when cancelled."""
@@ -648,11 +706,12 @@ class _DepthWatch:
                               counts[ok])
                 parts.append(kids)
                 self._report(kids)
+                if piece.size >= MIN_CHUNK:   # (a rate worth the name)
+                    rate = piece.size / max(took, 1e-6)
+                    self.chunk = int(min(MAX_CHUNK, max(
+                        MIN_CHUNK, rate * CHUNK_SECONDS)))
                 if pos >= idx.size:
                     break
-                rate = piece.size / max(took, 1e-6)
-                self.chunk = int(min(MAX_CHUNK, max(
-                    MIN_CHUNK, rate * CHUNK_SECONDS)))
             return parts[0] if len(parts) == 1 else _join(parts, 0)
         return run
 
