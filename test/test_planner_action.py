@@ -187,11 +187,12 @@ def test_cancel_mid_search_then_the_next_goal_succeeds(launch, action_probe):
     result = answer.result
     assert not result.success
     assert result.error_code == p.Action.Result.ERROR_CANCELED
-    assert 'cancelled' in result.message
+    # where it stopped: 'cancelled after 1.84 s, in the search at depth 12'
+    assert re.match(r'cancelled after [\d.]+ s, in the search', result.message), \
+        result.message
     # long before the search's own limit (600 s): it stopped on the cancel
     last = feedback[-1][1]
     assert last.elapsed < ENDLESS['max_planning_time'] / 2
-    planner.wait_for_output(r'cancelled after', timeout=30.0)
     # the node is free at once: the next goal is accepted and succeeds
     handle = p.send(p.goal(seed=1))
     assert handle.accepted
@@ -291,7 +292,7 @@ def test_plan_client_ctrl_c_cancels_the_goal(launch):
     assert 'cancelling the goal' in text
     assert 'goal canceled' in text, text
     assert 'success: False (ERROR_CANCELED)' in text, text
-    planner.wait_for_output(r'cancelled after', timeout=30.0)
+    assert re.search(r'message: cancelled after [\d.]+ s', text), text
     # and the planner serves the next request at once
     c = launch.command(['plan_client', '--timeout', '240', '--seed', '1',
                         '--quiet'], name='next')

@@ -162,3 +162,51 @@ def test_balanced_plan_over_dds(launch, tmp_path):
     assert abs(math.remainder(last[1], 2 * math.pi)) < 1e-6
     assert max(abs(v) for v in plan['velocities'][-1]) < 1e-6
     assert all(e[0] == 0.0 and abs(e[1]) <= 2.0 for e in plan['effort'])
+
+
+def test_hostile_requests_get_their_code_and_node_keeps_serving(launch):
+    """Requests a client can send but the planner cannot do as asked: each
+    answered with its own code (never ERROR_INTERNAL), the huge search
+    within its budget's code; parameters set at run time are checked and
+    applied to the next request; the node serves a normal request after."""
+    planner = start_planner(launch, *SMALL_SEARCH)
+    # 4 x 10^5 leaves per depth with a 1 s budget: depth 4 alone holds
+    # 390,625 children; the answer is the budget's code
+    c = client(launch, '--nodes-per-depth', '400000', '--depth-limit',
+               '1000', '--max-planning-time', '1', name='huge')
+    assert c.wait(timeout=120.0) == 1, c.describe()
+    assert 'ERROR_TIMEOUT' in c.output() and 'timed out' in c.output(), \
+        c.output() + planner.describe()
+    cases = [
+        (['--seed=-1'], 'seed'),
+        (['--seed=9223372036854775807'], 'seed'),
+        (['--start-position', '1e308 0 0 0 0'], 'start_position'),
+        (['--service', '/plan_swing_up', '--start-velocity',
+          '0 0 0 0 -1e308'], 'start_velocity'),
+        (['--nodes-per-depth', '1000000'], 'nodes_per_depth'),
+        (['--step-duration', '0.01'], 'step_duration'),
+    ]
+    for i, (args, field) in enumerate(cases):
+        c = client(launch, *args, name=f'hostile{i}')
+        assert c.wait(timeout=60.0) == 1, c.describe()
+        text = c.output()
+        assert 'ERROR_INVALID_REQUEST' in text, text
+        assert f'message: invalid request: {field}:' in text, text
+    # a run-time change the options refuse is refused naming it; one they
+    # take applies to the next request
+    p = launch.script(HELPERS / 'param_set.py', '--node', 'planner',
+                      '--name', 'search.substep', '--double', '0.5',
+                      '--timeout', '30')
+    assert p.wait(timeout=60.0) == 0, p.describe()
+    assert re.search(r'^REFUSED search\.substep: .*step_duration',
+                     p.output(), re.M), p.output()
+    p = launch.script(HELPERS / 'param_set.py', '--node', 'planner',
+                      '--name', 'search.depth_limit', '--integer', '3',
+                      '--timeout', '30')
+    assert p.wait(timeout=60.0) == 0, p.describe()
+    assert 'SET OK' in p.output(), p.output()
+    c = client(launch, '--seed', '1', name='normal')
+    assert c.wait(timeout=120.0) == 1, c.describe()
+    assert 'ERROR_NO_PLAN' in c.output() and 'depth limit 3' in \
+        c.output(), c.output()
+    assert planner.is_running(), planner.describe()

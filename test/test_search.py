@@ -8,7 +8,7 @@ import pytest
 from tspfl_core.task_space import make_task_space
 from tspfl_core.goals import GoalSpec, goal_levels
 from tspfl_planner.densify import densify
-from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_NONE, ERROR_TIMEOUT,
+from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_TIMEOUT,
                                     plan_swing_up)
 from tspfl_planner import search as search_module
 from tspfl_planner.search import SearchOptions, prune, search
@@ -278,7 +278,9 @@ def test_outcome_codes_for_no_plan_and_timeout():
     out = plan_swing_up(robot, z, z, slow, seed=0)
     assert not out.success and out.code == ERROR_TIMEOUT
     assert 'timed out' in out.message
-    assert ERROR_NONE == 0
+    # answered at once: no partial plan densified, no check run
+    assert out.plan is None and out.segments is None
+    assert out.closed_loop is None
 
 
 def test_start_state_validation():
