@@ -33,20 +33,22 @@ CODES = {getattr(planning, n): n for n in dir(planning)
 #: (label, pattern, SearchOptions overrides)
 CASES = [
     ('defaults', 'PAAAA', {}),
-    ('huge-B N=5', 'PAAAA', dict(nodes_per_depth=1_000_000,
-                                 actions_per_dim=5)),
-    ('huge-B N=7', 'PAAAA', dict(nodes_per_depth=1_000_000,
-                                 actions_per_dim=7)),
-    ('huge-B all', 'PAAAA', dict(nodes_per_depth=1_000_000,
-                                 actions_per_dim=5, evaluation='all')),
-    ('huge-B rk4', 'PAAAA', dict(nodes_per_depth=400_000,
-                                 actions_per_dim=5, integrator='rk4',
-                                 substep=0.001)),
-    ('long dT', 'PAAAA', dict(step_duration=5.0, nodes_per_depth=2000,
-                              depth_limit=100000)),
-    ('Acrobot huge-B', 'PA', dict(task='theta_com', action_half_width=(1.5,),
-                                  nodes_per_depth=1_000_000,
-                                  depth_limit=200)),
+    ('B=4e5 N=5', 'PAAAA', dict(nodes_per_depth=400_000,
+                                actions_per_dim=5)),
+    ('B=2e5 N=7', 'PAAAA', dict(nodes_per_depth=200_000,
+                                actions_per_dim=7)),
+    ('B=4e5 N=5 all', 'PAAAA', dict(nodes_per_depth=400_000,
+                                    actions_per_dim=5, evaluation='all')),
+    ('B=4e5 rk4 1ms', 'PAAAA', dict(nodes_per_depth=400_000,
+                                    actions_per_dim=5, integrator='rk4',
+                                    substep=0.001)),
+    ('dT=5s B=2000', 'PAAAA', dict(step_duration=5.0, nodes_per_depth=2000,
+                                   depth_limit=100000)),
+    ('Acrobot B=1e6 N=9', 'PA', dict(task='theta_com',
+                                     action_half_width=(1.5,),
+                                     actions_per_dim=9,
+                                     nodes_per_depth=1_000_000,
+                                     depth_limit=200)),
 ]
 
 
@@ -56,7 +58,7 @@ def main():
     ap.add_argument('--only', default='', help='cases whose label has this')
     ap.add_argument('--seed', type=int, default=1)
     args = ap.parse_args()
-    print(f'{"case":16s} {"budget":>7s} {"answer":>7s} {"over":>6s}  code: '
+    print(f'{"case":18s} {"budget":>7s} {"answer":>7s} {"over":>6s}  code: '
           f'message')
     for label, pattern, overrides in CASES:
         if args.only and args.only not in label:
@@ -70,7 +72,7 @@ def main():
         out = plan_swing_up(robot, z, z, opts, seed=args.seed,
                             verify=VerifyOptions(), attempts=3)
         took = time.perf_counter() - t0
-        print(f'{label:16s} {args.budget:7.2f} {took:7.2f} '
+        print(f'{label:18s} {args.budget:7.2f} {took:7.2f} '
               f'{took - args.budget:+6.2f}  {CODES[out.code]}: '
               f'{out.message[:90]}', flush=True)
 

@@ -97,7 +97,9 @@ def test_lazy_evaluation_keeps_what_algorithm_2_keeps_at_a_real_depth(
     normalization over all children nearly the same ones."""
     robot = Robot.from_pattern(pattern)
     opts = SearchOptions(energy='com', depth_limit=12)
-    evaluate, (o, B, u, simulate, assess) = _captured_depth(
+    # (the search's own call also passes its clock watch: left out here,
+    # each batch in one piece)
+    evaluate, (o, B, u, simulate, assess, _) = _captured_depth(
         monkeypatch, robot, opts, seed)
     lazy = evaluate(o, B, u, simulate, assess)
     full = evaluate(o.with_overrides(evaluation='all'), B, u, simulate,

@@ -55,10 +55,10 @@ NODE_CHUNK = 4096
 #: between them (each child is simulated alone: the pieces give the same
 #: children as one call)
 MIN_CHUNK, MAX_CHUNK = 32, 65536
-CHUNK_SECONDS = 0.05
+CHUNK_SECONDS = 0.02
 #: children of the first piece of a search (later pieces: sized on the
 #: rate of the piece before, across depths)
-FIRST_CHUNK = 256
+FIRST_CHUNK = 64
 
 @dataclass(frozen=True)
 class SearchOptions:
@@ -666,10 +666,9 @@ class _DepthWatch:
     """One depth's clock, cancel and progress (see :func:`_evaluate_depth`):
     :meth:`evaluator` simulates and assesses a batch of children in pieces
     (MIN_CHUNK to MAX_CHUNK children, about CHUNK_SECONDS each), reports
-    progress after each, and before each but the depth's first raises
-    :class:`_Stopped` when the deadline has passed or ``should_stop()``
-    says so (a depth's last piece is followed by the check before the next
-    depth)."""
+    progress after each, and before each raises :class:`_Stopped` when the
+    deadline has passed or ``should_stop()`` says so (a depth's last piece
+    is followed by the check before the next depth)."""
 
     def __init__(self, stats, depth, depth_limit, t_start, deadline,
                  should_stop, progress, chunk=FIRST_CHUNK):
@@ -694,8 +693,7 @@ class _DepthWatch:
             parts = []
             pos = 0
             while True:
-                if self.children:     # (not before the depth's first piece)
-                    self.check()
+                self.check()
                 piece = idx[pos:pos + self.chunk]
                 t0 = time.perf_counter()
                 q, dq, ok, goal_time, counts = simulate(piece)
