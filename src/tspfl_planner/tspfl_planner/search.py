@@ -54,11 +54,11 @@ NODE_CHUNK = 4096
 #: the rate of the piece before, the clock and ``should_stop`` checked
 #: between them (each child is simulated alone: the pieces give the same
 #: children as one call)
-MIN_CHUNK, MAX_CHUNK = 32, 65536
-CHUNK_SECONDS = 0.02
+MIN_CHUNK, MAX_CHUNK = 128, 1 << 18
+CHUNK_SECONDS = 0.15
 #: children of the first piece of a search (later pieces: sized on the
 #: rate of the piece before, across depths)
-FIRST_CHUNK = 64
+FIRST_CHUNK = 128
 
 @dataclass(frozen=True)
 class SearchOptions:
