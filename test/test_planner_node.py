@@ -210,3 +210,26 @@ def test_hostile_requests_get_their_code_and_node_keeps_serving(launch):
     assert 'ERROR_NO_PLAN' in c.output() and 'depth limit 3' in \
         c.output(), c.output()
     assert planner.is_running(), planner.describe()
+
+
+def test_a_client_killed_mid_request_holds_the_node_at_most_its_budget(
+        launch):
+    """A client that dies while its goal is planned (SIGKILL: no cancel)
+    leaves the planner planning it to its budget; then the node serves the
+    next request as usual."""
+    import signal
+    planner = start_planner(launch, *SMALL_SEARCH)
+    # 10 % of the torque limits swing nothing up: the search runs to its
+    # 20 s budget
+    c = client(launch, '--torque-margin', '0.9', '--depth-limit', '20000',
+               '--max-planning-time', '20', name='doomed')
+    c.wait_for_output(r'^progress: search', timeout=120.0)
+    c.send_signal(signal.SIGKILL)
+    c.wait(timeout=30.0)
+    # the dead client's goal ends on its budget, with the budget's reason
+    planner.wait_for_output(r'no plan in [\d.]+ s: timed out after 20\.',
+                            timeout=120.0)
+    c = client(launch, '--seed', '1', name='next')
+    assert c.wait(timeout=120.0) == 1, c.describe()
+    assert 'ERROR_NO_PLAN' in c.output() and 'depth limit 6' in c.output()
+    assert planner.is_running(), planner.describe()
