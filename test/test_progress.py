@@ -153,15 +153,15 @@ def test_search_stops_within_a_depth(acrobot):
 
 
 def test_search_ends_within_a_depth_when_its_time_is_up(acrobot):
-    """max_time is checked between the pieces of a depth: with N = 101 and
-    every child kept, depth 2 holds 10^4 children (a fraction of a second)
-    and depth 3 10^6 (ten seconds and more): a 2 s search ends within
-    depth 3, and the answer says so."""
+    """max_time is checked between the pieces of a depth: with N = 101,
+    steps of 5 s and every child kept, depth 1 holds 101 children (well
+    under a second) and depth 2 10^4 (a minute and more): a 5 s search
+    ends within depth 2, and the answer says so."""
     from tspfl_planner.search import search
     z = np.zeros(2)
     reports = []
     opts = _opts(nodes_per_depth=90000, actions_per_dim=101,
-                 evaluation='all', max_time=2.0)
+                 step_duration=5.0, evaluation='all', max_time=5.0)
     res = search(acrobot, z, z, opts, seed=1, progress=reports.append)
     assert res.stop_reason == 'timeout' and not res.found
     assert 'timed out' in res.message and 'within depth' in res.message
@@ -175,7 +175,8 @@ def test_planner_reports_every_phase_and_attempts(acrobot):
     from tspfl_planner.planning import VerifyOptions, plan_swing_up
     z = np.zeros(2)
     reports = []
-    out = plan_swing_up(acrobot, z, z, _opts(), seed=1,
+    # (a budget no machine needs: the budget bounds the checks too)
+    out = plan_swing_up(acrobot, z, z, _opts(max_time=3600.0), seed=1,
                         verify=VerifyOptions(), progress=reports.append)
     assert out.success, out.message
     phases = [p.phase for p in reports]

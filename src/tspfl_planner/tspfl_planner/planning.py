@@ -144,9 +144,9 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     cancelled request is answered ERROR_NO_PLAN, its message saying
     'cancelled' and where; without a plan once the search had ended.
     ``progress`` (optional) is called with a ``progress.PlanProgress`` from
-    the search (after every batch), the refinement (every iteration), and
-    as each later phase begins; its ``elapsed`` counts from this call and
-    its ``attempt`` from 1.
+    the search (after every piece of a depth), the refinement (every
+    iteration), and as each later phase begins; its ``elapsed`` counts
+    from this call and its ``attempt`` from 1.
     """
     t0 = time.perf_counter()
     q0, dq0 = validate_start(robot, q0, dq0)

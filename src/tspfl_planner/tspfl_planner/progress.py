@@ -1,7 +1,7 @@
 """Progress of one planning request, as the planner reports it (no rclpy).
 
 ``planning.plan_swing_up(..., progress=f)`` calls ``f(PlanProgress(...))``
-from the planning thread: after every batch of children in the search
+from the planning thread: after every piece of children in the search
 (several times a second, more often than anyone needs), and when the plan's
 checks and its feedback design begin. A refinement stage reports with
 phase 'refinement' and its iteration, constraint violation and cost.
