@@ -44,7 +44,7 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     """
     from sensor_msgs.msg import JointState
     from tspfl_core.goals import GoalSpec, goal_levels, wrap
-    from tspfl_bringup.summary import com_polar
+    from tspfl_core.metrics import com_polar
     from tspfl_core.model import Robot
     js = probe.record('/joint_states', JointState, depth=5000)
     summary_path = tmp_path / 'summary.json'

@@ -416,7 +416,7 @@ def test_write_error_stops_recording_and_nothing_else_breaks(launch, tmp_path):
 
 def test_recording_options_and_default_bag_names(tmp_path, monkeypatch):
     import argparse
-    from tspfl_recording import recorder_process as recording
+    from tspfl_bringup import recording
     monkeypatch.chdir(tmp_path)
     ap = argparse.ArgumentParser()
     recording.add_recording_arguments(ap)

@@ -7,13 +7,19 @@ Starts the simulator, the planner and the controller as separate processes,
 each with ``--ros-args --params-file config/<robot>.yaml`` (what
 ``ros2 run <pkg> <node> --ros-args --params-file ...`` does on a full ROS 2
 install), requests a swing-up plan over the /plan_swing_up action (its progress
-shown while it plans; Ctrl-C cancels it) from the simulator's
-current state, lets the controller execute it, stops every process (also on
-Ctrl-C: SIGINT to each process group, then SIGKILL) and prints a summary
-computed from what the simulator published on /joint_states.
+shown while it plans) from the simulator's current state, lets the
+controller execute it, stops every process (SIGINT to each process group,
+then SIGKILL) and prints a summary computed from what the simulator
+published on /joint_states.
 
-Exit code: 0 when the run reached goal level 1, 1 when it did not (or no
-plan was found), 2 on a usage or start-up error, 130 on Ctrl-C.
+SIGINT (Ctrl-C) or SIGTERM at any moment (while the nodes start, while the
+planner plans: the goal is cancelled, while the controller tracks, while
+everything stops) takes the same path: every process stopped, the summary
+of what was received until then printed, exit code 0.
+
+Exit code: 0 when the run reached goal level 1 or was stopped by SIGINT or
+SIGTERM, 1 when it did not reach it (or no plan was found), 2 on a usage or
+start-up error.
 """
 
 from __future__ import annotations
@@ -21,16 +27,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import tempfile
 from pathlib import Path
 
 import yaml
 
-from tspfl_bringup.processes import Child, find_executable, stop_all
-from tspfl_recording import recorder_process as recording      # the bag of every run
-from tspfl_bringup.summary import format_summary
+from tspfl_bringup import recording      # the bag of every run
+from tspfl_bringup.processes import (Child, StopSignals, Stopped,
+                                     find_executable, stop_all)
 
 NODES = (('sim', 'tspfl_sim', 'sim_node'),
          ('planner', 'tspfl_planner', 'planner_node'),
@@ -114,15 +119,26 @@ def parse_args(argv):
     return ap.parse_args(argv)
 
 
-class _Interrupted(Exception):
-    pass
-
-
-def _raise_interrupt(signum, frame):
-    raise _Interrupted(signal.Signals(signum).name)
-
-
 def main(argv=None) -> int:
+    # A stop signal from here on is recorded, never raised: every wait
+    # below looks at it, and the clean-up runs whatever the moment.
+    with StopSignals() as stop:
+        return _main(argv, stop)
+
+
+def _pattern(cfg, config: Path) -> str:
+    shared = _section(cfg, '**')
+    return str(shared.get('robot.pattern') or config.stem.upper())
+
+
+def _section(cfg, name):
+    for key in (name, '/' + name):
+        if key in (cfg or {}):
+            return (cfg[key] or {}).get('ros__parameters', {}) or {}
+    return {}
+
+
+def _main(argv, stop: StopSignals) -> int:
     args = parse_args(argv)
     try:
         config = resolve_config(args.robot)
@@ -144,18 +160,15 @@ def main(argv=None) -> int:
         'controller': [f'controller:replan.hold_simulation:='
                        f'{"true" if args.mode == "lockstep" else "false"}'],
     }
-    # Ctrl-C and SIGTERM end the waits below; the children are stopped in
-    # the finally clause. rclpy must not install its own handlers.
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
     children = []
     rec = None     # the recorder, started first and stopped last
     run = None
     code = 1
     summary = None
     try:
-        rec = recording.begin(args, config.stem, log_dir)
+        rec = recording.begin(args, config.stem, log_dir, stop=stop)
         for name, package, exe in NODES:
+            stop.check()
             argv_ = [find_executable(package, exe), '--ros-args',
                      '--params-file', str(config)]
             for p in extra[name] + args.param:
@@ -166,13 +179,14 @@ def main(argv=None) -> int:
               + ', '.join(f'{c.name} (pid {c.pid})' for c in children)
               + ('' if args.verbose else f'; node logs in {log_dir}'),
               flush=True)
+        stop.check()
         from tspfl_bringup.run import ClosedLoopRun
-        run = ClosedLoopRun(config, args, children, cfg, recorder=rec)
+        run = ClosedLoopRun(config, args, children, cfg, recorder=rec,
+                            stop=stop)
         summary = run.execute()
         code = 0 if summary.level_reached >= 1 else 1
-    except _Interrupted as exc:
-        print(f'\ntspfl_bringup: {exc}: stopping the nodes', flush=True)
-        code = 130
+    except Stopped:
+        pass
     except (StartupError, FileNotFoundError) as exc:
         print(f'tspfl_bringup: {exc}', file=sys.stderr, flush=True)
         for c in children:
@@ -181,17 +195,26 @@ def main(argv=None) -> int:
                       file=sys.stderr)
         code = 2
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)   # finish the cleanup
+        if stop:
+            print(f'\ntspfl_bringup: {stop.received}: stopping the nodes',
+                  flush=True)
         killed = stop_all(list(reversed(children)))
         if killed:
             print(f'tspfl_bringup: had to SIGKILL {killed}', flush=True)
         recording.end(rec)     # after the nodes: their last messages
         if run is not None:
             if summary is None:
-                summary = run.summary()      # what was recorded so far
+                summary = run.summary()      # what was received so far
             run.close()
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if stop:
+        code = 0
+        if summary is None:
+            from tspfl_bringup.summary import RunSummary
+            summary = RunSummary(pattern=_pattern(cfg, config), planned=False,
+                                 plan_message=f'stopped by {stop.received} '
+                                              f'before the plan was requested')
     if summary is not None:
+        from tspfl_bringup.summary import format_summary
         print(format_summary(summary), flush=True)
         if args.summary_json:
             Path(args.summary_json).write_text(

@@ -1,43 +1,53 @@
 """The bringup's ROS side: wait for the nodes, request the plan (the
 /plan_swing_up action: its progress shown as it plans, the goal cancelled
-on Ctrl-C), record what the simulator publishes while the controller
-executes it."""
+on a stop signal), summarise what the simulator publishes while the
+controller executes it.
+
+The summary is computed as the messages arrive
+(:class:`tspfl_core.metrics.RunMetrics`, :class:`summary.TrackingError`):
+the bringup keeps a bounded window of recent joint states, not the run, so
+its memory does not grow with the run's length (``--record`` keeps every
+sample, for its file).
+"""
 
 from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
-                       ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
 
-from tspfl_bringup.summary import (RunSummary, rms_tracking_error,
-                                   summarize_motion)
-from tspfl_ros.messages import seconds
+from tspfl_bringup.processes import StopSignals
+from tspfl_bringup.summary import RunSummary, TrackingError, apply_metrics
 from tspfl_core.goals import GoalSpec
+from tspfl_core.metrics import RunMetrics
+from tspfl_core.model import Robot
 from tspfl_planner.plan_action import Goal, PlanGoal
 from tspfl_planner.progress_display import ProgressDisplay
-from tspfl_core.model import Robot
+from tspfl_ros import qos
 from tspfl_ros.robot_params import declare_robot
+from tspfl_ros.stamps import ns_of, seconds_of
 
-
-def _t(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
+#: joint states kept from before the start of tracking is known (the
+#: controller reports it a few messages after that state was published)
+EARLY_WINDOW = 4096
 
 
 class ClosedLoopRun:
 
-    def __init__(self, config, args, children, cfg, recorder=None):
+    def __init__(self, config, args, children, cfg, recorder=None,
+                 stop=None):
         self.args, self.children = args, children
         self.recorder = recorder
+        self.stop = stop if stop is not None else StopSignals()
         self.context = rclpy.Context()
         rclpy.init(args=['--ros-args', '--params-file', str(config)]
                    + sum((['-p', p] for p in args.param), []),
@@ -53,64 +63,89 @@ class ClosedLoopRun:
                                 if k in GoalSpec.__dataclass_fields__})
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        # (a deep queue: lockstep runs faster than real time and this node
-        # takes one message per spin)
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                              reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.js = {}           # stamp (s) -> (q, dq, effort): last one wins
-        self.names = None
-        self.ref = {}          # stamp (s) -> y_desired, while tracking
+        self.index = None      # the robot's joints in the message's order
         self.latest_state = None
+        self.early = deque(maxlen=EARLY_WINDOW)   # (t, q, dq, effort)
+        self.metrics = None    # RunMetrics, from the start of tracking
+        self.tracking = None   # TrackingError, from the start of tracking
+        self.recorded = [] if args.record else None   # every sample
         self.controller_seen = False
         self.t_start = None
         self.replans = 0
         self.tracking_reports = [0, 0]    # TRACKING states, of them plan_feedback
         self.replan_times = []  # sim time (s) when each re-plan was adopted
         self.attempts = 0
-        self.plan_durations = []
+        self.last_plan_duration = None    # s, of the last plan on /plan
         self.end = None
         self.resp = None
         self.call_time = 0.0
         self.wall_start = None
+        # (a deep queue: lockstep runs faster than real time and this node
+        # takes one message per spin)
         self.node.create_subscription(JointState, 'joint_states',
-                                      self.on_joint_states, reliable)
+                                      self.on_joint_states, qos.reliable(10000))
         self.node.create_subscription(ControllerState, 'controller_state',
-                                      self.on_controller_state, reliable)
+                                      self.on_controller_state,
+                                      qos.reliable(10000))
         self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
-                                      latched)
+                                      qos.LATCHED)
         self.plan_goal = PlanGoal(self.node, 'plan_swing_up')
         self.pattern = self.robot.pattern
 
-    # -- recording --------------------------------------------------------------
+    # -- the run's figures, as the messages arrive ----------------------------------
     def on_joint_states(self, msg):
-        if self.names is None:
-            self.names = list(msg.name)
         self.latest_state = msg
-        self.js[_t(msg.header.stamp)] = (msg.position.tolist(),
-                                         msg.velocity.tolist(),
-                                         msg.effort.tolist())
+        if self.index is None:
+            names = list(msg.name)
+            self.index = [names.index(n) for n in self.robot.joint_names]
+        idx = self.index
+        t = seconds_of(msg.header.stamp)
+        q = np.asarray(msg.position, float)[idx]
+        dq = np.asarray(msg.velocity, float)[idx]
+        eff = np.asarray(msg.effort, float)[idx]
+        if self.recorded is not None:
+            self.recorded.append((t, q, dq, eff))
+        if self.metrics is None:
+            self.early.append((t, ns_of(msg.header.stamp), q, dq, eff))
+            return
+        self.metrics.add(t, q, dq, eff)
+        self.tracking.add_state(ns_of(msg.header.stamp), q, dq)
+
+    def start_metrics(self, t_start: float) -> None:
+        """From the start of tracking on: the figures of the run, fed the
+        joint states kept so far."""
+        plan = self.resp.plan
+        pts = plan.joint_trajectory.points
+        duration = seconds_of(pts[-1].time_from_start) if pts else 0.0
+        self.metrics = RunMetrics(self.robot, self.goal, t_start=t_start,
+                                  plan_end=duration if duration > 0 else None)
+        self.tracking = TrackingError(
+            self.robot, plan.task_space_trajectory.task_space)
+        for t, t_ns, q, dq, eff in self.early:
+            self.metrics.add(t, q, dq, eff)
+            self.tracking.add_state(t_ns, q, dq)
+        self.early.clear()
 
     def on_controller_state(self, msg):
         self.controller_seen = True
-        t = _t(msg.header.stamp)
+        t = seconds_of(msg.header.stamp)
         if msg.mode == ControllerState.MODE_TRACKING and self.t_start is None \
-                and self.resp is not None:
-            self.t_start = t - seconds(msg.plan_time)
+                and self.resp is not None and self.resp.success:
+            self.t_start = t - seconds_of(msg.plan_time)
             self.wall_start = time.monotonic()
+            self.start_metrics(self.t_start)
         if self.t_start is None:
             return
         if msg.replan_count > self.replans:
             self.replans = msg.replan_count
             self.replan_times.append(t)
-            if self.args.duration <= 0 and self.plan_durations:
-                self.end = max(self.end, t + self.plan_durations[-1]
+            if self.args.duration <= 0 and self.last_plan_duration:
+                self.end = max(self.end, t + self.last_plan_duration
                                + self.args.hold)
         if msg.mode in (ControllerState.MODE_TRACKING,
                         ControllerState.MODE_HOLDING) and msg.y_desired:
-            self.ref[t] = list(msg.y_desired)
+            self.tracking.add_reference(ns_of(msg.header.stamp),
+                                        msg.y_desired)
             if msg.mode == ControllerState.MODE_TRACKING:
                 self.tracking_reports[0] += 1
                 self.tracking_reports[1] += bool(msg.plan_feedback)
@@ -118,8 +153,8 @@ class ClosedLoopRun:
 
     def on_plan(self, msg):
         if msg.joint_trajectory.points:
-            self.plan_durations.append(
-                seconds(msg.joint_trajectory.points[-1].time_from_start))
+            self.last_plan_duration = seconds_of(
+                msg.joint_trajectory.points[-1].time_from_start)
 
     # -- waiting ----------------------------------------------------------------
     def check_children(self):
@@ -135,6 +170,7 @@ class ClosedLoopRun:
                 from tspfl_bringup.bringup import StartupError
                 raise StartupError(f'timed out after {timeout:.0f} s waiting '
                                    f'for {what}')
+            self.stop.check()
             self.check_children()
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -167,7 +203,7 @@ class ClosedLoopRun:
             return self.summary()
         self.spin_until(lambda: self.t_start is not None, 60.0,
                         'the controller to start tracking')
-        plan_duration = seconds(
+        plan_duration = seconds_of(
             resp.plan.joint_trajectory.points[-1].time_from_start)
         self.end = self.t_start + (a.duration if a.duration > 0
                                    else plan_duration + a.hold)
@@ -176,7 +212,7 @@ class ClosedLoopRun:
         limit = self.t_start + a.max_sim_time
 
         def finished():
-            t = _t(self.latest_state.header.stamp)
+            t = seconds_of(self.latest_state.header.stamp)
             return t >= min(self.end, limit)
         self.spin_until(finished, a.timeout, 'the end of the run')
         self.wall_time = time.monotonic() - self.wall_start
@@ -189,6 +225,7 @@ class ClosedLoopRun:
         display = ProgressDisplay(sys.stdout, prefix='tspfl_bringup: ')
 
         def spin_once():
+            self.stop.check()
             self.check_children()
             self.executor.spin_once(timeout_sec=0.05)
         try:
@@ -229,20 +266,20 @@ class ClosedLoopRun:
                 print('tspfl_bringup: the recorder has no /joint_states yet: '
                       'the bag may miss the start of the run', flush=True)
                 return
+            self.stop.check()
             self.check_children()
             self.executor.spin_once(timeout_sec=0.05)
 
     # -- result -------------------------------------------------------------------
-    def arrays(self):
-        ts = sorted(self.js)
-        if not ts:
-            n = self.robot.n
-            return np.zeros(0), *(np.zeros((0, n)) for _ in range(3))
-        idx = [self.names.index(n) for n in self.robot.joint_names]
-        q = np.array([self.js[t][0] for t in ts])[:, idx]
-        dq = np.array([self.js[t][1] for t in ts])[:, idx]
-        eff = np.array([self.js[t][2] for t in ts])[:, idx]
-        return np.array(ts), q, dq, eff
+    def save_record(self, path) -> None:
+        n = self.robot.n
+        rows = self.recorded or []
+        t = np.array([r[0] for r in rows], float)
+        q, dq, eff = (np.array([r[k] for r in rows], float).reshape(-1, n)
+                      for k in (1, 2, 3))
+        np.savez(path, t=t, q=q, dq=dq, effort=eff,
+                 joint_names=np.array(self.robot.joint_names),
+                 t_start=np.nan if self.t_start is None else self.t_start)
 
     def summary(self) -> RunSummary:
         resp = self.resp
@@ -256,20 +293,19 @@ class ClosedLoopRun:
             s.plan_goal_level = int(resp.goal_level_reached)
             s.goal_level_requested = int(resp.plan.goal_level_requested)
             if resp.plan.joint_trajectory.points:
-                s.plan_duration = seconds(
+                s.plan_duration = seconds_of(
                     resp.plan.joint_trajectory.points[-1].time_from_start)
+        elif self.stop:
+            s.plan_message = f'stopped by {self.stop.received} before the ' \
+                             f'planner answered'
         else:
             s.plan_message = 'no answer from the planner'
-        t, q, dq, eff = self.arrays()
         if self.args.record:
-            np.savez(self.args.record, t=t, q=q, dq=dq, effort=eff,
-                     joint_names=np.array(self.robot.joint_names),
-                     t_start=np.nan if self.t_start is None else self.t_start)
-        if not s.planned or self.t_start is None:
-            s.torque_limits = self.robot.torque_limits.tolist()
+            self.save_record(self.args.record)
+        s.torque_limits = self.robot.torque_limits.tolist()
+        if not s.planned or self.metrics is None:
             return s
-        summarize_motion(self.robot, self.goal, t, q, dq, eff,
-                         t_start=self.t_start, summary=s)
+        apply_metrics(self.metrics, s)
         s.replans = self.replans
         if s.time_reached is not None:
             s.replans_before_reached = sum(
@@ -279,13 +315,9 @@ class ClosedLoopRun:
         if self.tracking_reports[0]:
             s.plan_feedback_share = (self.tracking_reports[1]
                                      / self.tracking_reports[0])
-        ref_t = sorted(self.ref)
-        task = resp.plan.task_space_trajectory.task_space
-        s.task_coordinates = list(resp.plan.task_space_trajectory.coordinate_names)
-        if ref_t:
-            s.rms_task_error = rms_tracking_error(
-                self.robot, task, t, q, dq, ref_t,
-                [self.ref[x] for x in ref_t]).tolist()
+        s.task_coordinates = list(
+            resp.plan.task_space_trajectory.coordinate_names)
+        s.rms_task_error = self.tracking.value().tolist()
         wall = getattr(self, 'wall_time', None)
         if wall is None and self.wall_start is not None:
             wall = time.monotonic() - self.wall_start
@@ -301,7 +333,5 @@ class ClosedLoopRun:
 
 
 def _section(cfg, name):
-    for key in (name, '/' + name):
-        if key in (cfg or {}):
-            return cfg[key].get('ros__parameters', {}) or {}
-    return {}
+    from tspfl_bringup.bringup import _section as section
+    return section(cfg, name)

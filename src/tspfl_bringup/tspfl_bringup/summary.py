@@ -2,10 +2,10 @@
 
 Input: the /joint_states the simulator published (t, q, q', effort) and, for
 the tracking error, the reference y_d the controller reported per stamp
-(/controller_state). Everything about the motion (goal levels, theta_com,
-r_com, winding, torques, the balance at the upright) is computed from the
-simulator's own messages; the balance metrics are those of
-:mod:`tspfl_recording.balance_metrics`, shared with tspfl_review.
+(/controller_state). Every figure of the motion (goal levels, theta_com,
+r_com, winding, torques, the balance at the upright) is computed by
+:class:`tspfl_core.metrics.RunMetrics`, the same code tspfl_review uses;
+this module holds the summary's record and its text.
 """
 
 from __future__ import annotations
@@ -15,12 +15,11 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from tspfl_recording.balance_metrics import (BalanceMetrics, balance_metrics,
-                                           format_balance)
-from tspfl_core.task_space import make_task_space, task_error
-from tspfl_core import kernels
-from tspfl_core.goals import LEVEL_NAMES, GoalSpec, goal_levels, wrap
+from tspfl_core.goals import GoalSpec
+from tspfl_core.metrics import (BalanceMetrics, RunMetrics, RunningRms,
+                                format_balance)
 from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space, task_error
 
 
 @dataclass
@@ -70,80 +69,97 @@ class RunSummary:
         return asdict(self)
 
 
-def com_polar(robot: Robot, q, dq):
-    """(theta_com, r_com) (k,) each for states q, dq (k, n)."""
-    p = kernels.chain_params(robot)
-    y, _, _, _ = kernels.point_polar_batch(p, np.asarray(q, float),
-                                           np.asarray(dq, float), 'com',
-                                           ('angle', 'radius'))
-    return y[:, 0], y[:, 1]
+def apply_metrics(metrics: RunMetrics, summary: RunSummary) -> RunSummary:
+    """Fill the motion part of ``summary`` from ``metrics``."""
+    m = metrics.swing_up()
+    s = summary
+    s.torque_limits = metrics.limits.tolist()
+    s.samples = m.samples
+    if not m.samples:
+        return s
+    for name in ('duration', 'level_reached', 'level_name', 'level_times',
+                 'time_reached', 'theta_error_at_reached', 'r_com_at_reached',
+                 'r_com_ratio_at_reached', 'winding_at_reached',
+                 'best_theta_error', 'final_theta_error', 'final_r_com_ratio',
+                 'final_level', 'max_winding', 'max_torque',
+                 'torque_within_limits', 'passive_torque_zero',
+                 'saturated_share'):
+        setattr(s, name, getattr(m, name))
+    s.balance = metrics.balance()
+    return s
 
 
 def summarize_motion(robot: Robot, goal: GoalSpec, t, q, dq, effort, *,
                      t_start: float, summary: RunSummary) -> RunSummary:
     """Fill the motion part of ``summary`` from the simulator's samples at
     t >= t_start (t in s of sim time, q, dq, effort (k, n))."""
-    t = np.asarray(t, float)
-    keep = t >= t_start - 1e-12
-    t, q, dq = t[keep], np.asarray(q, float)[keep], np.asarray(dq, float)[keep]
-    effort = np.asarray(effort, float)[keep]
-    s = summary
-    s.samples = int(t.size)
-    s.torque_limits = robot.torque_limits.tolist()
-    if t.size == 0:
-        return s
-    s.duration = float(t[-1] - t_start)
-    theta, r = com_polar(robot, q, dq)
-    r_straight = robot.straight_com_radius()
-    winding = np.maximum.accumulate(np.abs(q), axis=0)
-    levels = goal_levels(goal, theta, r, r_straight, q, dq, winding)
-    err = np.abs(wrap(theta - np.pi))
-    s.level_reached = int(levels.max())
-    s.level_name = LEVEL_NAMES[s.level_reached]
-    for lvl in range(1, s.level_reached + 1):
-        s.level_times[lvl] = float(t[np.argmax(levels >= lvl)] - t_start)
-    if s.level_reached >= 1:
-        i = int(np.argmax(levels >= 1))
-        s.time_reached = float(t[i] - t_start)
-        s.theta_error_at_reached = float(err[i])
-        s.r_com_at_reached = float(r[i])
-        s.r_com_ratio_at_reached = float(r[i] / r_straight)
-        s.winding_at_reached = winding[i].tolist()
-    s.best_theta_error = float(err.min())
-    s.final_theta_error = float(err[-1])
-    s.final_r_com_ratio = float(r[-1] / r_straight)
-    s.final_level = int(levels[-1])
-    s.max_winding = winding[-1].tolist()
-    s.max_torque = np.max(np.abs(effort), axis=0).tolist()
-    limits = robot.torque_limits
-    s.torque_within_limits = bool(np.all(np.abs(effort) <= limits + 1e-12))
-    s.passive_torque_zero = bool(np.all(effort[:, robot.passive] == 0.0))
-    A = robot.actuated
-    at_limit = np.abs(effort[:, A]) >= limits[A] * (1 - 1e-9)
-    s.saturated_share = float(np.mean(np.any(at_limit, axis=1)))
-    s.balance = balance_metrics(
-        t - t_start, q, dq, theta,
-        plan_end=s.plan_duration if s.plan_duration > 0 else None)
-    return s
+    metrics = RunMetrics(robot, goal, t_start=t_start,
+                         plan_end=summary.plan_duration
+                         if summary.plan_duration > 0 else None)
+    metrics.extend(t, q, dq, effort)
+    return apply_metrics(metrics, summary)
+
+
+class TrackingError:
+    """RMS over matching stamps of y_d (reported by the controller) minus y
+    computed from the simulator's q (angles wrapped), taken as the two
+    streams arrive, in bounded memory: the last ``window`` joint states
+    and the references not yet matched are kept; for each stamp the last
+    joint state and the last reference count. A reference is matched once
+    ``lag`` newer joint states have arrived (or at :meth:`value`); one
+    whose stamp is no longer in the window is dropped."""
+
+    def __init__(self, robot: Robot, task_name: str, window: int = 4096,
+                 lag: int = 256):
+        self.robot, self.task = robot, make_task_space(task_name)
+        self.window, self.lag = window, lag
+        self.states: Dict[float, tuple] = {}   # stamp -> (q, dq), in order
+        self.refs: Dict[float, list] = {}      # stamp -> y_d, in order
+        self.rms = RunningRms()
+        self._since = 0
+
+    def add_state(self, t: float, q, dq) -> None:
+        self.states.pop(t, None)
+        self.states[t] = (q, dq)
+        while len(self.states) > self.window:
+            del self.states[next(iter(self.states))]
+        self._since += 1
+        if self._since >= self.lag:
+            self._since = 0
+            stamps = list(self.states)
+            self._match(stamps[-self.lag] if len(stamps) >= self.lag
+                        else stamps[0])
+
+    def add_reference(self, t: float, y_desired) -> None:
+        self.refs.pop(t, None)
+        self.refs[t] = list(y_desired)
+        while len(self.refs) > self.window:
+            del self.refs[next(iter(self.refs))]
+
+    def _match(self, up_to: float) -> None:
+        for t in [t for t in self.refs if t <= up_to]:
+            yd = self.refs.pop(t)
+            state = self.states.get(t)
+            if state is None:
+                continue
+            y = self.task.evaluate(self.robot, np.asarray(state[0], float),
+                                   np.asarray(state[1], float)).y
+            self.rms.add(task_error(self.task, yd, y))
+
+    def value(self) -> np.ndarray:
+        self._match(float('inf'))
+        return self.rms.value()
 
 
 def rms_tracking_error(robot: Robot, task_name: str, t, q, dq,
                        ref_t, ref_y) -> np.ndarray:
-    """RMS over matching stamps of y_d (reported by the controller) minus y
-    computed from the simulator's q (angles wrapped); (p,)."""
-    task = make_task_space(task_name)
-    index = {round(float(x), 9): i for i, x in enumerate(t)}
-    errs = []
+    """RMS over matching stamps of y_d minus y, from whole arrays; (p,)."""
+    e = TrackingError(robot, task_name, window=max(1, len(t), len(ref_t)))
     for tt, yd in zip(ref_t, ref_y):
-        i = index.get(round(float(tt), 9))
-        if i is None:
-            continue
-        y = task.evaluate(robot, q[i], dq[i]).y
-        errs.append(task_error(task, yd, y))
-    if not errs:
-        return np.zeros(0)
-    e = np.array(errs)
-    return np.sqrt(np.mean(e ** 2, axis=0))
+        e.add_reference(round(float(tt), 9), yd)
+    for i, tt in enumerate(t):
+        e.add_state(round(float(tt), 9), q[i], dq[i])
+    return e.value()
 
 
 def format_summary(s: RunSummary) -> str:

@@ -12,8 +12,7 @@ outcome (did theta_com reach vertical, when, the final error); the balance
 at the upright (when every link arrived within 0.02 rad of upright and
 stayed to the end, how long it stayed, the final deviation and rates, the
 COM's unwound angle range, max |q_i| for i >= 2:
-:mod:`tspfl_recording.balance_metrics`, the same numbers as the bringup's
-summary); max |torque| per joint against its limit; the RMS task-space
+:mod:`tspfl_core.metrics`, the same code as the bringup's summary); max |torque| per joint against its limit; the RMS task-space
 tracking error the controller reported (/controller_state); and checks of
 the recorded /joint_states that need nothing but the model: the passive
 effort exactly 0 on every sample, |effort| within the limits, and the
@@ -65,9 +64,12 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from tspfl_recording.bag_reader import Bag, BagReadError, read_bag
-from tspfl_recording.balance_metrics import (BalanceMetrics, balance_metrics,
-                                           dynamics_consistency,
-                                           effort_checks, format_balance)
+from tspfl_core.goals import GoalSpec, wrap
+from tspfl_core.metrics import (BalanceMetrics, RunMetrics, balance_metrics,
+                                com_polar, dynamics_consistency,
+                                effort_checks, format_balance, rms,
+                                upright_deviation)
+from tspfl_ros.stamps import seconds_of
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CONTROLLER_STATE = 'tspfl_msgs/msg/ControllerState'
@@ -80,15 +82,6 @@ FIGURES = ('theta_com.png', 'task_tracking.png', 'torques.png', 'poses.png',
 
 class ReviewError(ValueError):
     """A bag that cannot be reviewed (the message says why)."""
-
-
-def _stamp(header) -> float:
-    return header.stamp.sec + 1e-9 * header.stamp.nanosec
-
-
-def wrap(x):
-    """Angle(s) to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(x, float), 2.0 * np.pi)
 
 
 @dataclass
@@ -205,7 +198,7 @@ def load_run(path, args) -> Run:
     robot, robot_source = _robot(bag, args, plans, warnings)
 
     # joint states: sorted by stamp, one per stamp (lockstep resends repeat one)
-    stamps = np.array([_stamp(m.header) for _, m in msgs])
+    stamps = np.array([seconds_of(m.header.stamp) for _, m in msgs])
     use_stamps = bool(np.any(stamps != 0.0))
     if not use_stamps:
         warnings.append(f'{topic}: header stamps are zero: receive time used')
@@ -242,21 +235,18 @@ def load_run(path, args) -> Run:
         cs_msgs += [m for _, m in t.messages]
     t0, t0_source = float(t_abs[0]), 'the first joint state'
     if cs_msgs:
-        cs_msgs.sort(key=lambda m: _stamp(m.header))
+        cs_msgs.sort(key=lambda m: seconds_of(m.header.stamp))
         tracking = [m for m in cs_msgs if m.mode == MODE_TRACKING]
         if tracking:
             m = tracking[0]
-            t0 = _stamp(m.header) - (m.plan_time.sec
-                                     + 1e-9 * m.plan_time.nanosec)
+            t0 = seconds_of(m.header.stamp) - seconds_of(m.plan_time)
             t0_source = 'the start of tracking (/controller_state)'
         if tracking and plans:
             m = tracking[-1]      # the last plan tracked: the last on /plan
             pts = plans[-1].joint_trajectory.points
             if pts:
-                start = _stamp(m.header) - (m.plan_time.sec
-                                            + 1e-9 * m.plan_time.nanosec)
-                plan_end = start + pts[-1].time_from_start.sec \
-                    + 1e-9 * pts[-1].time_from_start.nanosec - t0
+                start = seconds_of(m.header.stamp) - seconds_of(m.plan_time)
+                plan_end = start + seconds_of(pts[-1].time_from_start) - t0
         balancing = [m for m in cs_msgs if m.mode == MODE_BALANCING]
         if balancing:
             balancing_start = _stamp(balancing[0].header) - t0
@@ -267,7 +257,7 @@ def load_run(path, args) -> Run:
             p = len(ref[-1].y_desired)
             ref = [m for m in ref if len(m.y_desired) == p and len(m.y) == p
                    and len(m.y_error) == p]
-            cs['t'] = np.array([_stamp(m.header) for m in ref]) - t0
+            cs['t'] = np.array([seconds_of(m.header.stamp) for m in ref]) - t0
             cs['mode'] = np.array([m.mode for m in ref])
             for key in ('y_desired', 'y', 'y_error'):
                 cs[key] = np.array([list(getattr(m, key)) for m in ref],
@@ -288,7 +278,7 @@ def load_run(path, args) -> Run:
     if '/effort_command' in bag.topics and \
             bag.topics['/effort_command'].messages:
         cmsgs = sorted(bag.topics['/effort_command'].messages,
-                       key=lambda x: _stamp(x[1].header))
+                       key=lambda x: seconds_of(x[1].header.stamp))
         col = {name: i for i, name in enumerate(names)}
         ct, rows = [], []
         for _, m in cmsgs:
@@ -296,17 +286,12 @@ def load_run(path, args) -> Run:
             for name, e in zip(m.name, m.effort):
                 if name in col:
                     row[col[name]] = e
-            ct.append(_stamp(m.header) - t0)
+            ct.append(seconds_of(m.header.stamp) - t0)
             rows.append(row)
         run.cmd_t, run.cmd = np.array(ct), np.array(rows)
 
     if robot is not None:
-        from tspfl_core.task_space import make_task_space
-        task = make_task_space('com_polar')
-        dq_ = np.nan_to_num(dq)
-        y = np.array([task.evaluate(robot, q[i], dq_[i]).y
-                      for i in range(len(q))])
-        run.theta, run.r = y[:, 0], y[:, 1]
+        run.theta, run.r = com_polar(robot, q, np.nan_to_num(dq))
     return run
 
 
@@ -316,13 +301,6 @@ def _bag_name(path: Path) -> str:
 
 
 # -- numbers --------------------------------------------------------------------
-
-def _rms(x) -> List[float]:
-    x = np.asarray(x, float)
-    if x.size == 0:
-        return []
-    return np.sqrt(np.mean(x ** 2, axis=0)).tolist()
-
 
 def summarize(run: Run, tolerance: float) -> dict:
     """Everything the review prints, as plain data (also summary.json)."""
@@ -351,56 +329,46 @@ def summarize(run: Run, tolerance: float) -> dict:
         'pattern': run.robot.pattern if run.robot is not None else None,
     }
     s['plans'] = [_plan_summary(p) for p in run.plans]
+    limits = run.torque_limits
+    passive = None
+    if run.robot is None and limits is not None:
+        passive = np.flatnonzero(limits == 0)
+    metrics = RunMetrics(run.robot, GoalSpec(theta_tolerance=tolerance),
+                         t_start=None, plan_end=run.plan_end, limits=limits,
+                         passive=passive, n=run.q.shape[1])
+    metrics.extend(run.t, run.q, run.dq, run.effort)
+    m = metrics.swing_up()
     # swing-up outcome
     out = {'tolerance': tolerance}
-    if run.theta is not None:
-        err = np.abs(wrap(run.theta - np.pi))
-        hit = np.flatnonzero(err < tolerance)
+    if run.robot is not None:
         out.update({
-            'reached_vertical': bool(hit.size),
-            'time_reached': float(run.t[hit[0]]) if hit.size else None,
-            'final_error': float(err[-1]),
+            'reached_vertical': m.time_vertical is not None,
+            'time_reached': m.time_vertical,
+            'final_error': m.final_theta_error,
             'final_time': float(run.t[-1]),
-            'best_error': float(err.min()),
-            'time_best': float(run.t[int(np.argmin(err))]),
-            'final_r_com_ratio': float(run.r[-1]
-                                       / run.robot.straight_com_radius()),
+            'best_error': m.best_theta_error,
+            'time_best': m.time_best,
+            'final_r_com_ratio': m.final_r_com_ratio,
+            'goal_level_reached': m.level_reached,
+            'time_level1': m.level_times.get(1),
+            'final_goal_level': m.final_level,
         })
-        try:
-            from tspfl_core.goals import GoalSpec, goal_levels
-            winding = np.maximum.accumulate(np.abs(run.q), axis=0)
-            levels = goal_levels(GoalSpec(theta_tolerance=tolerance),
-                                 run.theta, run.r,
-                                 run.robot.straight_com_radius(), run.q,
-                                 np.nan_to_num(run.dq), winding)
-            out['goal_level_reached'] = int(levels.max())
-            out['time_level1'] = (float(run.t[int(np.argmax(levels >= 1))])
-                                  if levels.max() >= 1 else None)
-            out['final_goal_level'] = int(levels[-1])
-        except ImportError:
-            pass
     s['outcome'] = out
     # torques
-    limits = run.torque_limits
-    applied = np.nanmax(np.abs(run.effort), axis=0) if run.effort.size \
-        else np.zeros(0)
     tq = {'joints': run.joint_names,
-          'max_applied': np.nan_to_num(applied).tolist(),
+          'max_applied': np.nan_to_num(m.max_torque).tolist(),
           'limits': None if limits is None else limits.tolist()}
     if run.cmd is not None and run.cmd.size:
         a = np.abs(run.cmd)
-        m = np.where(np.all(np.isnan(a), axis=0), np.nan,
-                     np.nanmax(np.where(np.isnan(a), -1.0, a), axis=0))
+        mc = np.where(np.all(np.isnan(a), axis=0), np.nan,
+                      np.nanmax(np.where(np.isnan(a), -1.0, a), axis=0))
         tq['max_commanded'] = [None if not np.isfinite(x) else float(x)
-                               for x in m]
+                               for x in mc]
     if limits is not None:
-        tq['within_limits'] = bool(np.all(np.nan_to_num(applied)
-                                          <= limits + 1e-9))
+        tq['within_limits'] = m.torque_within_limits
     s['torque'] = tq
     # the balance at the upright, and the checks of the recorded joint states
-    s['balance'] = balance_metrics(
-        run.t, run.q, run.dq, run.theta,
-        plan_end=run.plan_end).to_dict()
+    s['balance'] = metrics.balance().to_dict()
     s['balance']['balancing_start'] = run.balancing_start
     s['checks'] = check_joint_states(run)
     # tracking error as the controller reported it
@@ -410,9 +378,9 @@ def summarize(run: Run, tolerance: float) -> dict:
         s['tracking'] = {
             'coordinates': run.cs_names, 'units': run.cs_units,
             'samples_tracking': int(np.sum(mode == MODE_TRACKING)),
-            'rms_tracking': _rms(e[mode == MODE_TRACKING]),
+            'rms_tracking': rms(e[mode == MODE_TRACKING]),
             'samples_with_reference': int(len(mode)),
-            'rms_with_reference': _rms(e),
+            'rms_with_reference': rms(e),
             'max_abs_tracking': (np.max(np.abs(e[mode == MODE_TRACKING]),
                                         axis=0).tolist()
                                  if np.any(mode == MODE_TRACKING) else []),
@@ -708,7 +676,6 @@ def fig_upright(run: Run, path: Path) -> bool:
     tolerance, the plan's end and the arrival marked."""
     if run.t.size == 0:
         return False
-    from tspfl_recording.balance_metrics import upright_deviation
     plt = _plt()
     dev = upright_deviation(run.q)
     m = balance_metrics(run.t, run.q, run.dq, None,

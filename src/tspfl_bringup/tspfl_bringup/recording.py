@@ -2,60 +2,41 @@
 
 What the bringup uses (and any script that starts nodes)::
 
-    from tspfl_recording.recorder_process import add_recording_arguments, start_recorder
-    add_recording_arguments(parser)                 # --bag DIR, --no-bag
+    from tspfl_bringup import recording
+    recording.add_recording_arguments(parser)       # --bag DIR, --no-bag
     ...
-    rec = start_recorder(bag_dir_from_args(args, robot='paaaa'))   # before the nodes
+    rec = recording.begin(args, 'paaaa', log_dir)   # before the nodes
     ...                                             # run
-    rec.stop()                                      # after the nodes stopped
+    recording.end(rec)                              # after the nodes stopped
 
-The recorder is not one of the run's nodes: if it cannot write (disk full,
-unwritable directory), it says so and the run goes on unrecorded.
+or ``rec = start_recorder(bag)`` and ``rec.stop()``. The recorder is not
+one of the run's nodes: if it cannot write (disk full, unwritable
+directory), it says so and the run goes on unrecorded.
 :meth:`Recorder.stop` sends SIGINT (the recorder then finishes the bag)
 and waits a bounded time, then SIGKILL (the bag then ends at its last
-checkpoint). No rclpy here.
+checkpoint). The process itself is a :class:`tspfl_bringup.processes.Child`.
+No rclpy here.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import signal
-import subprocess
 import tempfile
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
-_PR_SET_PDEATHSIG = 1
+from tspfl_bringup.processes import Child, find_executable
 
-
-def _die_with_parent() -> None:      # in the child, between fork and exec
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG,
-                                                       signal.SIGTERM)
-    except OSError:
-        pass
+#: what tspfl_record prints once it has subscribed
+READY = 'tspfl_record: recording to'
 
 
 def recorder_executable() -> str:
-    """<prefix>/lib/tspfl_bringup/tspfl_record (where ``ros2 run`` looks),
-    else tspfl_record on PATH."""
-    try:
-        from ament_index_python.packages import get_package_prefix
-        path = Path(get_package_prefix('tspfl_bringup')) / 'lib' / \
-            'tspfl_bringup' / 'tspfl_record'
-        if os.access(path, os.X_OK):
-            return str(path)
-    except Exception:           # not in the ament index: try PATH
-        pass
-    found = shutil.which('tspfl_record')
-    if found is None:
-        raise FileNotFoundError('tspfl_record: not in the ament index nor on '
-                                'PATH (source .venv/bin/activate)')
-    return found
+    """<prefix>/lib/tspfl_recording/tspfl_record (where ``ros2 run``
+    looks), else tspfl_record on PATH."""
+    return find_executable('tspfl_recording', 'tspfl_record')
 
 
 def default_bag_dir(robot: str, root='bags') -> Path:
@@ -88,7 +69,7 @@ def bag_dir_from_args(args, robot: str) -> Optional[Path]:
         default_bag_dir(robot)
 
 
-class Recorder:
+class Recorder(Child):
     """A running ``tspfl_record`` process (see :func:`start_recorder`), in
     its own process group (a Ctrl-C in the terminal reaches only the
     launcher, which stops the recorder last); if the launcher dies, the
@@ -96,45 +77,33 @@ class Recorder:
 
     def __init__(self, argv: Sequence[str], bag: Path, log_path: Path,
                  env=None):
-        self.argv, self.bag, self.log_path = list(argv), bag, log_path
-        self._log = open(log_path, 'wb')
-        self.popen = subprocess.Popen(
-            self.argv, stdin=subprocess.DEVNULL, stdout=self._log,
-            stderr=subprocess.STDOUT, env=env, start_new_session=True,
-            preexec_fn=_die_with_parent)
-        self.pid = self.popen.pid
+        super().__init__('recorder', argv, log_path, env=env)
+        self.bag = bag
         self.ready = False
         self.error = ''
-
-    def running(self) -> bool:
-        return self.popen.poll() is None
-
-    def output(self) -> str:
-        try:
-            return self.log_path.read_bytes().decode(errors='replace')
-        except OSError:
-            return ''
 
     def has_first_message(self, topic: str) -> bool:
         """Whether the recorder has said it holds a message of ``topic``."""
         from tspfl_recording.recorder import FIRST_MESSAGE
         return f'{FIRST_MESSAGE} {topic}\n' in self.output()
 
-    def wait_ready(self, timeout: float) -> bool:
+    def wait_ready(self, timeout: float,
+                   stop: Callable[[], bool] = lambda: False) -> bool:
         """Until the recorder has subscribed (it prints 'recording to'),
-        exits, or ``timeout`` s pass."""
+        exits, ``stop()`` is true, or ``timeout`` s pass."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not stop():
             text = self.output()
-            if 'tspfl_record: recording to' in text:
+            if READY in text:
                 self.ready = True
                 return True
             if not self.running():
                 self.error = _error_line(text) or \
                     f'exited with code {self.popen.poll()}'
                 return False
-            time.sleep(0.05)
-        self.error = f'not ready within {timeout:.0f} s'
+            time.sleep(0.05)        # polling a log file: nothing to wait on
+        self.error = 'stopped' if stop() else \
+            f'not ready within {timeout:.0f} s'
         return False
 
     def failed(self) -> str:
@@ -147,26 +116,7 @@ class Recorder:
     def stop(self, timeout: float = 20.0) -> Optional[int]:
         """SIGINT, wait up to ``timeout`` s for the bag to be finished,
         then SIGKILL. Returns the exit code (None if it had to be killed)."""
-        code = self.popen.poll()
-        if code is None:
-            self._signal(signal.SIGINT)
-            try:
-                code = self.popen.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self._signal(signal.SIGKILL)
-                try:
-                    self.popen.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    pass
-                code = None
-        self._log.close()
-        return code
-
-    def _signal(self, sig) -> None:
-        try:
-            os.killpg(self.pid, sig)
-        except ProcessLookupError:
-            pass
+        return super().stop(timeout)
 
     def report(self) -> str:
         """The recorder's closing report (per-topic counts)."""
@@ -187,10 +137,12 @@ def _error_line(text: str) -> str:
 def start_recorder(bag: Path, *, log_path: Optional[Path] = None,
                    extra_topics: Sequence[str] = (),
                    ros_args: Sequence[str] = (), ready_timeout: float = 30.0,
-                   env=None) -> Recorder:
-    """Start ``tspfl_record -o bag`` and wait (at most ``ready_timeout`` s)
-    until it is subscribed. Check ``.ready`` / ``.error``: a recorder that
-    could not start has exited and its reason is in ``.error``."""
+                   env=None, stop: Callable[[], bool] = lambda: False
+                   ) -> Recorder:
+    """Start ``tspfl_record -o bag`` and wait (at most ``ready_timeout`` s,
+    or until ``stop()``) until it is subscribed. Check ``.ready`` /
+    ``.error``: a recorder that could not start has exited and its reason
+    is in ``.error``."""
     bag = Path(bag)
     if log_path is None:
         fd, name = tempfile.mkstemp(prefix='tspfl_record_', suffix='.log')
@@ -201,34 +153,37 @@ def start_recorder(bag: Path, *, log_path: Optional[Path] = None,
     if ros_args:
         argv += ['--ros-args', *ros_args]
     rec = Recorder(argv, bag, log_path, env=env)
-    rec.wait_ready(ready_timeout)
+    rec.wait_ready(ready_timeout, stop)
     return rec
 
 
 # -- the two calls a launcher makes ------------------------------------------------
 
-def begin(args, robot: str, log_dir: Optional[Path] = None,
-          env=None) -> Optional[Recorder]:
+def begin(args, robot: str, log_dir: Optional[Path] = None, env=None,
+          stop: Callable[[], bool] = lambda: False) -> Optional[Recorder]:
     """Start recording as ``args`` say (``--bag``/``--no-bag``, see
     :func:`add_recording_arguments`) and print where; returns the recorder,
     or None when not recording (--no-bag, or the recorder could not start:
-    then it says why and the run goes on without a bag)."""
+    then it says why and the run goes on without a bag). A recorder that is
+    not ready when ``stop()`` becomes true is returned as it is, for
+    :func:`end` to stop."""
     bag = bag_dir_from_args(args, robot)
     if bag is None:
         print('tspfl_bringup: not recording (--no-bag)', flush=True)
         return None
     log = Path(log_dir) / 'recorder.log' if log_dir else None
     try:
-        rec = start_recorder(bag, log_path=log, env=env)
+        rec = start_recorder(bag, log_path=log, env=env, stop=stop)
     except (OSError, FileNotFoundError) as exc:
         print(f'tspfl_bringup: NOT RECORDING: {exc}', flush=True)
         return None
-    if not rec.ready:
+    if not rec.ready and not stop():
         print(f'tspfl_bringup: NOT RECORDING: the recorder failed: '
               f'{rec.error}', flush=True)
         rec.stop(timeout=5.0)
         return None
-    print(f'tspfl_bringup: recording to {bag}/', flush=True)
+    print(f'tspfl_bringup: recording to {bag}/ (recorder pid {rec.pid})',
+          flush=True)
     return rec
 
 
