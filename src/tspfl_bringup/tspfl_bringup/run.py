@@ -36,9 +36,28 @@ from tspfl_ros import qos
 from tspfl_ros.robot_params import declare_robot
 from tspfl_ros.stamps import ns_of, seconds_of
 
+#: messages taken directly after one callback (see _drain)
+DRAIN = 500
+
 #: joint states kept from before the start of tracking is known (the
 #: controller reports it a few messages after that state was published)
 EARLY_WINDOW = 4096
+
+
+def _drain(sub, msg, callback, done=lambda: False) -> None:
+    """``callback(msg)``, then for whatever else ``sub`` has queued (up to
+    DRAIN messages, and not once ``done()``): the executor costs far more
+    per callback than the callbacks here, and a bringup that falls behind
+    the simulator loses joint states from the publisher's history."""
+    callback(msg)
+    for _ in range(DRAIN):
+        if done():
+            return
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, False)
+        if taken is None:
+            return
+        callback(taken[0])
 
 
 class ClosedLoopRun:
@@ -76,17 +95,22 @@ class ClosedLoopRun:
         self.replan_times = []  # sim time (s) when each re-plan was adopted
         self.attempts = 0
         self.last_plan_duration = None    # s, of the last plan on /plan
-        self.end = None
+        self.end = None        # s of sim time: the end of the run
+        self.limit = None      # s of sim time: --max-sim-time from the start
         self.resp = None
         self.call_time = 0.0
         self.wall_start = None
         # (a deep queue: lockstep runs faster than real time and this node
         # takes one message per spin)
-        self.node.create_subscription(JointState, 'joint_states',
-                                      self.on_joint_states, qos.reliable(10000))
-        self.node.create_subscription(ControllerState, 'controller_state',
-                                      self.on_controller_state,
-                                      qos.reliable(10000))
+        self.js_sub = self.node.create_subscription(
+            JointState, 'joint_states',
+            lambda m: _drain(self.js_sub, m, self.on_joint_states,
+                             self.finished),
+            qos.reliable(10000))
+        self.cs_sub = self.node.create_subscription(
+            ControllerState, 'controller_state',
+            lambda m: _drain(self.cs_sub, m, self.on_controller_state),
+            qos.reliable(10000))
         self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
                                       qos.LATCHED)
         self.plan_goal = PlanGoal(self.node, 'plan_swing_up')
@@ -139,7 +163,8 @@ class ClosedLoopRun:
         if msg.replan_count > self.replans:
             self.replans = msg.replan_count
             self.replan_times.append(t)
-            if self.args.duration <= 0 and self.last_plan_duration:
+            if self.args.duration <= 0 and self.last_plan_duration and \
+                    self.end is not None:
                 self.end = max(self.end, t + self.last_plan_duration
                                + self.args.hold)
         if msg.mode in (ControllerState.MODE_TRACKING,
@@ -205,18 +230,21 @@ class ClosedLoopRun:
                         'the controller to start tracking')
         plan_duration = seconds_of(
             resp.plan.joint_trajectory.points[-1].time_from_start)
+        self.limit = self.t_start + a.max_sim_time
         self.end = self.t_start + (a.duration if a.duration > 0
                                    else plan_duration + a.hold)
         print(f'tspfl_bringup: tracking from t = {self.t_start:.3f} s; '
               f'running to t = {self.end:.3f} s of sim time', flush=True)
-        limit = self.t_start + a.max_sim_time
-
-        def finished():
-            t = seconds_of(self.latest_state.header.stamp)
-            return t >= min(self.end, limit)
-        self.spin_until(finished, a.timeout, 'the end of the run')
+        self.spin_until(self.finished, a.timeout, 'the end of the run')
         self.wall_time = time.monotonic() - self.wall_start
         return self.summary()
+
+    def finished(self) -> bool:
+        """Whether the newest joint state is at the end of the run."""
+        if self.end is None or self.latest_state is None:
+            return False
+        t = seconds_of(self.latest_state.header.stamp)
+        return t >= min(self.end, self.limit)
 
     def request_plan(self, goal, timeout: float):
         """The action's result for ``goal``, its progress on stdout
