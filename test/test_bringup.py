@@ -1,11 +1,9 @@
 """The one-command bringup: simulator, planner and controller as separate
 processes over real DDS, a plan requested over /plan_swing_up, executed in
-closed loop; and Ctrl-C leaves no process behind."""
+closed loop (stopping it: test_bringup_stop.py)."""
 
 import json
-import os
 import re
-import signal
 import time
 
 import numpy as np
@@ -107,39 +105,3 @@ def _node_logs(tmp_path):
     for f in sorted((tmp_path / 'nodes').glob('*.log')):
         out.append(f'--- {f.name}:\n' + '\n'.join(f.read_text().splitlines()[-30:]))
     return '\n'.join(out)
-
-
-def _alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def test_ctrl_c_on_the_bringup_leaves_no_process_behind(launch, tmp_path):
-    """SIGINT to the bringup's process group (what Ctrl-C in a terminal
-    sends), while the planner is busy planning: every node process and its
-    process group is gone afterwards."""
-    run = launch.command([BRINGUP, '--robot', 'paaaa', '--seed', '2', '--bag', tmp_path / 'bag',
-                          '--log-dir', tmp_path / 'nodes'], name='bringup')
-    m = run.wait_for_output(r'started sim \(pid (\d+)\), planner \(pid (\d+)\), '
-                            r'controller \(pid (\d+)\)', timeout=60)
-    pids = [int(x) for x in m.groups()]
-    assert all(_alive(p) for p in pids)
-    run.wait_for_output(r'requesting a plan', timeout=240)
-    planner_log = tmp_path / 'nodes' / 'planner.log'
-    deadline = time.monotonic() + 120
-    while 'planning from' not in (planner_log.read_text()
-                                  if planner_log.exists() else ''):
-        assert time.monotonic() < deadline, run.describe()
-        time.sleep(0.1)                 # until the planner is searching
-    run.send_signal(signal.SIGINT)      # to the bringup's process group
-    assert run.wait(timeout=60) == 130, run.describe()
-    out = run.output()
-    assert 'stopping the nodes' in out and 'all nodes stopped' in out
-    for pid in pids:
-        assert not _alive(pid), f'pid {pid} survived:\n{out}'
-        with pytest.raises(ProcessLookupError):
-            os.killpg(pid, 0)           # nor anything in its process group
-    assert not run.group_alive()
