@@ -28,7 +28,7 @@ import pytest
 
 from conftest import HELPERS, REPO, VENV
 
-RECORD = VENV / 'lib' / 'tspfl_bringup' / 'tspfl_record'
+RECORD = VENV / 'lib' / 'tspfl_recording' / 'tspfl_record'
 JS = 'sensor_msgs/msg/JointState'
 
 

@@ -1,7 +1,7 @@
 """The recorder node: every tspfl topic into a rosbag2-compatible MCAP bag.
 
     tspfl_record [-o DIR] [--all] [TOPIC[:pkg/msg/Type] ...] [--ros-args ...]
-    ros2 run tspfl_bringup tspfl_record -o DIR        (full ROS 2 install)
+    ros2 run tspfl_recording tspfl_record -o DIR        (full ROS 2 install)
 
 Subscribes to the suite's topics (:data:`SUITE_TOPICS`) and to the topics
 of the ``topics`` parameter, takes the messages serialized (``raw=True``:
@@ -51,15 +51,16 @@ from pathlib import Path
 from typing import Dict, List, Optional
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from tspfl_recording import bag_format as bf
 from tspfl_recording.bag_writer import BagWriteError, BagWriter
+from tspfl_recording.recorder_parameters import PARAMS
+from tspfl_ros import qos
+from tspfl_ros.parameters import declare
 from tspfl_ros.spinning import spin_until_shutdown
 
 #: topic -> (type, durability) of every topic of the suite
@@ -73,29 +74,6 @@ SUITE_TOPICS = {
     '/controller_state': ('tspfl_msgs/msg/ControllerState', 'volatile'),
     '/task_target': ('geometry_msgs/msg/PointStamped', 'volatile'),
     '/sim/status': ('tspfl_msgs/msg/SimulatorStatus', 'volatile'),
-}
-
-#: name -> (default, description with units); typed from the default
-PARAMETERS = {
-    'output': ('', 'bag directory to create (must not exist); "" = '
-                   'bags/<YYYY-MM-DD_HH-MM-SS> in the working directory'),
-    'topics': ([''], 'extra topics, "NAME" (type taken from the ROS graph '
-                     'once a publisher appears) or "NAME:pkg/msg/Type"'),
-    'record_suite': (True, "record the suite's topics (SUITE_TOPICS); false: "
-                           "only the 'topics' parameter"),
-    'all_topics': (False, 'also record every other topic that appears '
-                          '(like ros2 bag record --all)'),
-    'flush_period': (1.0, 's of wall time: at most this long between '
-                          'checkpoints (what a SIGKILL can lose)'),
-    'chunk_size': (1048576, 'bytes: uncompressed MCAP chunk size at which a '
-                            'chunk is closed before its checkpoint'),
-    'compression': ('zstd', "chunk compression: 'zstd', 'lz4' or 'none'"),
-    'queue_depth': (10000, 'messages: reader queue per volatile topic (keep '
-                           'last): 10 s at 1 kHz of backlog before a drop'),
-    'discovery_period': (0.5, 's of wall time between looks at the ROS graph '
-                              'for topics still to subscribe'),
-    'log_checkpoints': (False, 'log a line at every checkpoint (messages on '
-                               'disk per topic)'),
 }
 
 _IGNORED = ('/rosout', '/parameter_events')
@@ -161,12 +139,7 @@ class RecorderNode(Node):
         # handlers per subscription (below), keep that cost down at 1 kHz.
         kwargs.setdefault('start_parameter_services', False)
         super().__init__('recorder', **kwargs)
-        p = {}
-        for name, (default, description) in PARAMETERS.items():
-            p[name] = self.declare_parameter(
-                name, default,
-                ParameterDescriptor(description=description)).value
-        self.params = p
+        self.params = p = declare(self, PARAMS)   # ValueError: main() says it
         output = cli_output or p['output']
         self.output = Path(output) if output else default_output()
         self.channels: Dict[str, _Channel] = {}
@@ -212,14 +185,15 @@ class RecorderNode(Node):
 
     # -- subscriptions ------------------------------------------------------------
     def _qos(self, durability: str, reliable: bool = True) -> QoSProfile:
-        latched = durability == 'transient_local'
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=10 if latched else int(self.params['queue_depth']),
-            reliability=(ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT),
-            durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                        else DurabilityPolicy.VOLATILE))
+        """Compatible with the publishers: transient-local keeps the last
+        10 (late joining), volatile a ``queue_depth`` deep reader queue."""
+        if durability == 'transient_local':
+            profile = qos.latched(10)
+            if not reliable:
+                profile.reliability = ReliabilityPolicy.BEST_EFFORT
+            return profile
+        depth = int(self.params['queue_depth'])
+        return qos.reliable(depth) if reliable else qos.best_effort(depth)
 
     def _subscribe(self, name: str, type_name: str,
                    durability: Optional[str]) -> None:
