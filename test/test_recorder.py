@@ -7,7 +7,10 @@
   SIGKILL leaves) is a finished bag; a cut-off file reads up to the cut.
 - Recorder node, real processes over DDS: 1 kHz joint states from a helper,
   published vs recorded with no drop, SIGTERM finishes the bag; SIGKILL
-  leaves a bag rosbags and the review command read; an unwritable output
+  leaves a bag rosbags and the review command read, also when it comes at
+  drawn moments, several times (each bag an unbroken run of the
+  publisher's messages holding at least the last checkpoint); an
+  unwritable output
   and a write error (file size limit) give a clear error, the node stops
   recording and stays up, the publisher is not disturbed.
 
@@ -364,6 +367,59 @@ def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
     assert s['joint_samples'] == n
     for name in ('theta_com.png', 'torques.png', 'poses.png', 'swing_up.gif'):
         assert (out / name).stat().st_size > 1000, name
+    pub.send_signal(signal.SIGINT)
+
+
+@pytest.mark.ros
+def test_sigkill_at_random_moments_loses_at_most_the_last_checkpoint(launch, tmp_path):
+    """Four recorders, one after the other, on one 1 kHz publisher, each
+    killed with SIGKILL at a moment drawn with a fixed seed: once it has
+    logged a checkpoint with at least N /joint_states on disk (N drawn),
+    then a drawn fraction of the flush period later, so that the kill
+    falls anywhere between two checkpoints or inside one. Each bag: read
+    by rosbags with its own schemas and by the recorder's own reader with
+    the same count, an unbroken run of the publisher's stamps (no hole,
+    nothing altered), and everything of the last checkpoint logged before
+    the kill is in it (the documented bound: a SIGKILL loses at most what
+    came after the last checkpoint)."""
+    import numpy as np
+    import time
+    from tspfl_recording.bag_reader import read_bag
+    rng = np.random.default_rng(5)
+    pub = launch.script(HELPERS / 'joint_state_pub.py', '--count', '240000', '--rate', '1000',
+                        '--urdf', _urdf(tmp_path), '--wait-subscribers', '1',
+                        '--wait-timeout', '120')
+    losses = []
+    for k in range(4):
+        bag = tmp_path / f'killed{k}'
+        rec = _recorder(launch, bag)
+        if k == 0:
+            pub.wait_for_output(r'^MATCHED', timeout=120.0)
+        at_least = int(rng.integers(300, 3000))
+        _, on_disk = _wait_checkpoint(rec, at_least)
+        time.sleep(float(rng.uniform(0.0, 1.0)))  # the drawn moment, not a wait for anything
+        cps = checkpoint_counts(rec.output())
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(timeout=10.0)
+        on_disk = max(on_disk, cps[-1][1])       # the last one logged before the kill
+        decoded, _ = read_with_rosbags(bag)
+        stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                  for _, m in decoded['/joint_states']]
+        n = len(stamps)
+        assert n >= on_disk, (k, n, on_disk)
+        first = stamps[0]
+        assert stamps == [first + j * 1_000_000 for j in range(n)], k
+        positions = [m.position[0] for _, m in decoded['/joint_states']]
+        assert positions == pytest.approx([(first // 1_000_000 + j) * 1e-3 for j in range(n)],
+                                          abs=1e-12)
+        info, counts = metadata_counts(bag)
+        assert info['custom_data'] == {'tspfl.recorder': 'recording'}
+        assert on_disk <= counts['/joint_states'] <= n
+        own = read_bag(bag, decode=[])
+        assert own.topics['/joint_states'].count == n
+        losses.append((at_least, on_disk, n))
+    print('SIGKILL moments (checkpoint asked, last checkpoint logged, in the bag):', losses)
+    assert pub.is_running(), pub.describe()      # the publisher never noticed
     pub.send_signal(signal.SIGINT)
 
 
