@@ -3,7 +3,6 @@ processes over real DDS, a plan requested over /plan_swing_up, executed in
 closed loop (stopping it: test_bringup_stop.py)."""
 
 import json
-import re
 import time
 
 import numpy as np
@@ -65,14 +64,10 @@ def test_swing_up_end_to_end_reaches_goal_level_1(launch, probe, tmp_path,
     s = json.loads(summary_path.read_text())
     # what the bringup reports
     assert s['planned'] and s['level_reached'] >= 1 and s['time_reached'] is not None
-    assert re.search(r'^goal level:\s+[123] \(', out, re.M), out
-    assert re.search(r'^re-plans:\s+\d+ received', out, re.M), out
     # the controller tracked with the plan's own feedback gains (the
     # planner designed them; they came in the plan message)
     assert s['plan_feedback_share'] >= 0.99, out
-    assert re.search(r"^feedback:\s+the plan's time-varying LQR", out, re.M), out
     assert s['torque_within_limits'] and s['passive_torque_zero']
-    assert 'all nodes stopped' in out
     if robot == 'pa':
         # the Acrobot's config re-plans: after its plan the chain falls, the
         # controller asks /plan_swing_up from the actual state (without

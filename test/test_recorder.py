@@ -361,8 +361,8 @@ def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
                             capture_output=True, text=True, timeout=300, cwd=REPO)
     assert review.returncode == 0, review.stdout + review.stderr
     assert 'Traceback' not in review.stderr
-    assert 'WARNING: the recorder did not finish this bag' in review.stdout
     s = json.loads((out / 'summary.json').read_text())
+    assert not s['finished'] and s['warnings'], s['warnings']
     assert s['topics']['/joint_states']['count'] == n
     assert s['joint_samples'] == n
     for name in ('theta_com.png', 'torques.png', 'poses.png', 'swing_up.gif'):

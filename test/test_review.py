@@ -47,15 +47,21 @@ def real_run(ros_env, tmp_path_factory):
         proc = launcher.command(
             [BRINGUP, '--robot', 'pa', '--seed', '1', '--duration', '3', '--bag', bag,
              '--param', 'sim:publish_period:=0.001', '--log-dir', base / 'nodes',
-             '--max-planning-time', '120'], name='bringup')
+             '--max-planning-time', '120', '--summary-json', base / 'summary.json'],
+            name='bringup')
         code = proc.wait(timeout=900.0)
         out = proc.output()
     finally:
         launcher.stop_all()
-    assert f'recording to {bag}/' in out, out
-    assert f'bag written: {bag}/' in out, out
-    assert code in (0, 1), out          # 1: the short run did not reach the goal
-    assert 'the recorder has no /joint_states yet' not in out, out
+    # seed 1 in lockstep is one known run: its plan brings the COM upright
+    # at t = 13.69 s, so 3 s of it do not reach goal level 1: exit code 1
+    # (a run that reaches it exits 0: test_bringup.py)
+    summary = json.loads((base / 'summary.json').read_text())
+    assert summary['planned'] and summary['level_reached'] == 0, out
+    assert summary['duration'] == pytest.approx(3.0, abs=0.01), out
+    assert code == 1, out
+    info, _ = metadata_counts(bag)
+    assert info['custom_data'] == {'tspfl.recorder': 'finished'}, out
     return {'bag': bag, 'out': out, 'base': base}
 
 
@@ -126,12 +132,14 @@ def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
     proc = subprocess.run([VENV / 'bin' / 'tspfl_review', bag, '-o', out],
                           capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert 'Traceback' not in proc.stderr and 'WARNING' not in proc.stdout, proc.stdout
+    assert 'Traceback' not in proc.stderr, proc.stderr
     for name in ('theta_com.png', 'task_tracking.png', 'torques.png', 'poses.png',
                  'upright_deviation.png'):
         assert _figure_ok(out / name) == 1
     assert _figure_ok(out / 'swing_up.gif') > 10
     s = json.loads((out / 'summary.json').read_text())
+    assert s['warnings'] == [] and s['finished'] and not s['truncated'], s['warnings']
+    assert (out / 'summary.txt').read_text().strip() in proc.stdout
 
     decoded, types = read_with_rosbags(bag)
     assert {k: v['count'] for k, v in s['topics'].items()} == \
@@ -175,7 +183,6 @@ def test_review_writes_every_figure_and_its_numbers_match(real_run, tmp_path):
         assert got['planning_time'] == pytest.approx(p.statistics.planning_time)
         assert got['nodes_simulated'] == p.statistics.nodes_simulated
         assert got['seed'] == p.seed
-    assert 'swing-up: theta_com' in proc.stdout
     # the recorded joint states checked on their own (1 ms publish period)
     checks = s['checks']
     assert checks['effort']['passive_zero'] and checks['effort']['within_limits']

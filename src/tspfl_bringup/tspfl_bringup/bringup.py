@@ -126,6 +126,14 @@ def main(argv=None) -> int:
         return _main(argv, stop)
 
 
+def exit_code(summary, stopped: bool) -> int:
+    """0 when the run reached goal level 1 or a stop signal ended it, else 1
+    (no plan, or level 1 not reached)."""
+    if stopped:
+        return 0
+    return 0 if summary is not None and summary.level_reached >= 1 else 1
+
+
 def _pattern(cfg, config: Path) -> str:
     shared = _section(cfg, '**')
     return str(shared.get('robot.pattern') or config.stem.upper())
@@ -184,7 +192,7 @@ def _main(argv, stop: StopSignals) -> int:
         run = ClosedLoopRun(config, args, children, cfg, recorder=rec,
                             stop=stop)
         summary = run.execute()
-        code = 0 if summary.level_reached >= 1 else 1
+        code = exit_code(summary, False)
     except Stopped:
         pass
     except (StartupError, FileNotFoundError) as exc:
@@ -207,7 +215,7 @@ def _main(argv, stop: StopSignals) -> int:
                 summary = run.summary()      # what was received so far
             run.close()
     if stop:
-        code = 0
+        code = exit_code(summary, True)
         if summary is None:
             from tspfl_bringup.summary import RunSummary
             summary = RunSummary(pattern=_pattern(cfg, config), planned=False,
