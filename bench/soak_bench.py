@@ -2,6 +2,7 @@
 
     python bench/soak_bench.py [--minutes 10] [--warmup 2] [--robot pa]
                                [--period 5] [--no-bag] [--out soak.json]
+                               [--domain ID]
 
 Starts ``tspfl_bringup --mode realtime`` (the simulator paced by the wall
 clock, so --minutes of sim time take about as long) with re-planning left
@@ -61,6 +62,9 @@ def main(argv=None) -> int:
                     help='s between RSS readings')
     ap.add_argument('--no-bag', action='store_true')
     ap.add_argument('--out', default='', help='also write the table as JSON')
+    ap.add_argument('--domain', type=int, default=0,
+                    help='ROS_DOMAIN_ID for the run (0: as in the '
+                         'environment); take one no one else uses')
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix='tspfl_soak_'))
     seconds = 60.0 * args.minutes
@@ -73,9 +77,13 @@ def main(argv=None) -> int:
     cmd += ['--no-bag'] if args.no_bag else ['--bag', str(work / 'bag')]
     print('soak: ' + ' '.join(cmd), flush=True)
     out_path = work / 'bringup.out'
+    env = dict(os.environ)
+    if args.domain:
+        env['ROS_DOMAIN_ID'] = str(args.domain)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     with open(out_path, 'wb') as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
-                                cwd=REPO, start_new_session=True)
+                                cwd=REPO, start_new_session=True, env=env)
     pids = {'bringup': proc.pid}
     samples = {}                 # name -> [(t, MB)]
     t0 = time.monotonic()
@@ -117,18 +125,18 @@ def main(argv=None) -> int:
             continue
         t, mb = zip(*pts)
         rows.append({'process': name, 'rss_after_warmup_mb': mb[0],
-                     'rss_end_mb': mb[-1],
+                     'rss_end_mb': mb[-1], 'rss_max_mb': max(mb),
                      'slope_mb_per_min': slope_mb_per_min(t, mb),
                      'readings': len(pts), 'minutes': (t[-1] - t[0]) / 60})
     print(f'\nsoak: {args.robot}, realtime, {args.minutes:g} min, warm-up '
           f'{args.warmup:g} min after the start of tracking; exit code '
           f'{proc.returncode}; logs in {work}')
     print(f'{"process":<11} {"RSS after warm-up MB":>21} {"RSS end MB":>11} '
-          f'{"slope MB/min":>13} {"readings":>9}')
+          f'{"RSS max MB":>11} {"slope MB/min":>13} {"readings":>9}')
     for r in rows:
         print(f'{r["process"]:<11} {r["rss_after_warmup_mb"]:>21.1f} '
-              f'{r["rss_end_mb"]:>11.1f} {r["slope_mb_per_min"]:>13.3f} '
-              f'{r["readings"]:>9d}')
+              f'{r["rss_end_mb"]:>11.1f} {r["rss_max_mb"]:>11.1f} '
+              f'{r["slope_mb_per_min"]:>13.3f} {r["readings"]:>9d}')
     if summary:
         wall = summary.get('wall_time') or float('nan')
         print(f'rates: {summary.get("samples", 0)} joint states over '
@@ -137,11 +145,9 @@ def main(argv=None) -> int:
               f' per s; {summary.get("real_time_factor", 0.0):.3f} x real time); '
               f're-plans {summary.get("replans")} received of '
               f'{summary.get("replan_attempts")} requested')
-    m = re.search(r'/joint_states: received (\d+), in the bag (\d+).*gaps (\d+)',
-                  text)
+    m = re.search(r'^  /joint_states: .*$', text, re.M)
     if m:
-        print(f'recorder: /joint_states received {m.group(1)}, in the bag '
-              f'{m.group(2)}, gaps {m.group(3)}')
+        print('recorder: ' + m.group(0).strip())
     if args.out:
         Path(args.out).write_text(json.dumps({'rows': rows,
                                               'summary': summary}, indent=1))

@@ -32,6 +32,7 @@ from tspfl_core.metrics import RunMetrics
 from tspfl_core.model import Robot
 from tspfl_planner.plan_action import Goal, PlanGoal
 from tspfl_planner.progress_display import ProgressDisplay
+from tspfl_recording.recorder import take_queued
 from tspfl_ros import qos
 from tspfl_ros.robot_params import declare_robot
 from tspfl_ros.stamps import ns_of, seconds_of
@@ -50,14 +51,8 @@ def _drain(sub, msg, callback, done=lambda: False) -> None:
     per callback than the callbacks here, and a bringup that falls behind
     the simulator loses joint states from the publisher's history."""
     callback(msg)
-    for _ in range(DRAIN):
-        if done():
-            return
-        with sub.handle:
-            taken = sub.handle.take_message(sub.msg_type, False)
-        if taken is None:
-            return
-        callback(taken[0])
+    for taken, _ in take_queued(sub, False, DRAIN, stop=done):
+        callback(taken)
 
 
 class ClosedLoopRun:

@@ -96,6 +96,23 @@ def message_class(type_name: str):
                                  f'class') from None
 
 
+def take_queued(sub, raw: bool, limit: int, stop=lambda: False):
+    """Up to ``limit`` messages already queued on a subscription, taken
+    without the executor (what ``rclpy.wait_for_message`` does), as
+    (message, info); ``sub`` is a subscription or a callable returning the
+    current one. Ends when the queue is empty or ``stop()`` is true (looked
+    at before each take)."""
+    for _ in range(limit):
+        if stop():
+            return
+        s = sub() if callable(sub) else sub
+        with s.handle:
+            taken = s.handle.take_message(s.msg_type, raw)
+        if taken is None:
+            return
+        yield taken
+
+
 @dataclass
 class _Sequence:
     """Publisher sequence numbers seen on a topic."""
@@ -282,15 +299,10 @@ class RecorderNode(Node):
         queue with ``take_message`` (what ``rclpy.wait_for_message`` does),
         up to DRAIN messages: a backlog costs one executor round trip."""
         self._record(channel, data, info)
-        for _ in range(self.DRAIN):
-            sub = channel.sub
-            if sub is None or self.failed:
-                return
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is None:
-                return
-            self._record(channel, taken[0], taken[1])
+        for data, info in take_queued(
+                lambda: channel.sub, True, self.DRAIN,
+                stop=lambda: channel.sub is None or bool(self.failed)):
+            self._record(channel, data, info)
 
     def _record(self, channel: _Channel, data: bytes, info) -> None:
         if self.failed:

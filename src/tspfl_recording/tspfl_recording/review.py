@@ -571,6 +571,14 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path) -> bool:
+    """Lay out, write and close a figure; True (it was written)."""
+    fig.tight_layout()
+    fig.savefig(path)
+    _plt().close(fig)
+    return True
+
+
 def fig_theta_com(runs: List[Run], path: Path, tolerance: float) -> bool:
     runs = [r for r in runs if r.theta is not None]
     if not runs:
@@ -595,10 +603,7 @@ def fig_theta_com(runs: List[Run], path: Path, tolerance: float) -> bool:
                  r'multiples of $\pi$), ' f'band: $\\pm${tolerance:g} rad')
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc='best')
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True
+    return _save(fig, path)
 
 
 def fig_task(run: Run, path: Path) -> bool:
@@ -631,10 +636,7 @@ def fig_task(run: Run, path: Path) -> bool:
     ax.legend(fontsize=7, loc='best')
     axes[0].set_title(f'{run.name}: task space, desired vs actual '
                       '(/controller_state)')
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True
+    return _save(fig, path)
 
 
 def fig_torques(run: Run, path: Path) -> bool:
@@ -665,10 +667,7 @@ def fig_torques(run: Run, path: Path) -> bool:
     axes[0, 0].legend(fontsize=7, loc='upper right')
     axes[0, 0].set_title(f'{run.name}: joint torques; dashed: limits')
     axes[-1, 0].set_xlabel('t [s]')
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True
+    return _save(fig, path)
 
 
 def fig_upright(run: Run, path: Path) -> bool:
@@ -698,10 +697,7 @@ def fig_upright(run: Run, path: Path) -> bool:
                  r'$\theta_i$)')
     ax.grid(alpha=0.3, which='both')
     ax.legend(fontsize=7, loc='best')
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True
+    return _save(fig, path)
 
 
 def chain_points(robot, q) -> np.ndarray:
