@@ -309,8 +309,14 @@ class BagWriter:
             # A complete end of file for what is written now: a copy of the
             # writer finishes into a buffer that starts where the data ends.
             shadow_stream = _OffsetBuffer(self._file.tell())
-            shadow = copy.deepcopy(self._writer,
-                                   {id(self._file): shadow_stream})
+            # (the chunk indexes, one per chunk so far, are only read by
+            # finish(): the copy gets a new list of the same records
+            # instead of copies of them, so a checkpoint does not cost more
+            # as the bag grows)
+            indexes = self._writer._Writer__chunk_indices
+            shadow = copy.deepcopy(self._writer, {
+                id(self._file): shadow_stream,
+                id(indexes): list(indexes)})
             info_yaml = bf.dump_yaml(info)
             shadow.add_metadata('rosbag2', {'serialized_metadata': info_yaml})
             shadow.finish()
