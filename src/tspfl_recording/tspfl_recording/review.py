@@ -249,7 +249,7 @@ def load_run(path, args) -> Run:
                 plan_end = start + seconds_of(pts[-1].time_from_start) - t0
         balancing = [m for m in cs_msgs if m.mode == MODE_BALANCING]
         if balancing:
-            balancing_start = _stamp(balancing[0].header) - t0
+            balancing_start = seconds_of(balancing[0].header.stamp) - t0
         ref = [m for m in cs_msgs if len(m.y_desired)]
         if ref:
             cs_names = list(ref[-1].task_coordinate_names)
