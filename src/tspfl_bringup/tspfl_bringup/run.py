@@ -32,27 +32,18 @@ from tspfl_core.metrics import RunMetrics
 from tspfl_core.model import Robot
 from tspfl_planner.plan_action import Goal, PlanGoal
 from tspfl_planner.progress_display import ProgressDisplay
-from tspfl_recording.recorder import take_queued
 from tspfl_ros import qos
 from tspfl_ros.robot_params import declare_robot
+from tspfl_ros.spinning import LoopSpinner, loop_node
 from tspfl_ros.stamps import ns_of, seconds_of
 
-#: messages taken directly after one callback (see _drain)
-DRAIN = 500
+#: s of wall time between two looks at the executor's callbacks (the
+#: action client, /plan) while waiting for the fast topics
+REST_PERIOD = 0.02
 
 #: joint states kept from before the start of tracking is known (the
 #: controller reports it a few messages after that state was published)
 EARLY_WINDOW = 4096
-
-
-def _drain(sub, msg, callback, done=lambda: False) -> None:
-    """``callback(msg)``, then for whatever else ``sub`` has queued (up to
-    DRAIN messages, and not once ``done()``): the executor costs far more
-    per callback than the callbacks here, and a bringup that falls behind
-    the simulator loses joint states from the publisher's history."""
-    callback(msg)
-    for taken, _ in take_queued(sub, False, DRAIN, stop=done):
-        callback(taken)
 
 
 class ClosedLoopRun:
@@ -97,15 +88,18 @@ class ClosedLoopRun:
         self.wall_start = None
         # (a deep queue: lockstep runs faster than real time and this node
         # takes one message per spin)
-        self.js_sub = self.node.create_subscription(
-            JointState, 'joint_states',
-            lambda m: _drain(self.js_sub, m, self.on_joint_states,
-                             self.finished),
-            qos.reliable(10000))
-        self.cs_sub = self.node.create_subscription(
-            ControllerState, 'controller_state',
-            lambda m: _drain(self.cs_sub, m, self.on_controller_state),
-            qos.reliable(10000))
+        # The two fast topics on a node of their own, waited on by a wait set
+        # built once (LoopSpinner: every queued message taken in one go, no
+        # executor round trip per message); the rest on the executor.
+        self.loop = loop_node('bringup_loop', context=self.context)
+        self.loop.create_subscription(JointState, 'joint_states',
+                                      self.on_joint_states,
+                                      qos.reliable(10000))
+        self.loop.create_subscription(ControllerState, 'controller_state',
+                                      self.on_controller_state,
+                                      qos.reliable(10000))
+        self.hot = LoopSpinner(self.loop)
+        self._next_rest = 0.0
         self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
                                       qos.LATCHED)
         self.plan_goal = PlanGoal(self.node, 'plan_swing_up')
@@ -113,6 +107,8 @@ class ClosedLoopRun:
 
     # -- the run's figures, as the messages arrive ----------------------------------
     def on_joint_states(self, msg):
+        if self.finished():
+            return             # past the end of the run: not part of it
         self.latest_state = msg
         if self.index is None:
             names = list(msg.name)
@@ -192,7 +188,17 @@ class ClosedLoopRun:
                                    f'for {what}')
             self.stop.check()
             self.check_children()
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once(0.05)
+
+    def spin_once(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the fast topics and take what came;
+        every REST_PERIOD the executor's ready callbacks too."""
+        now = time.monotonic()
+        if now >= self._next_rest:
+            self._next_rest = now + REST_PERIOD
+            self.executor.spin_once(timeout_sec=0.0)
+            self.hot.poll_waitables()
+        self.hot.spin_once(int(1e9 * min(timeout, REST_PERIOD)))
 
     def execute(self) -> RunSummary:
         a = self.args
@@ -250,7 +256,7 @@ class ClosedLoopRun:
         def spin_once():
             self.stop.check()
             self.check_children()
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once(0.05)
         try:
             outcome = self.plan_goal.run(goal, spin_once, timeout=timeout,
                                          on_progress=display.update)
@@ -291,7 +297,7 @@ class ClosedLoopRun:
                 return
             self.stop.check()
             self.check_children()
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once(0.05)
 
     # -- result -------------------------------------------------------------------
     def save_record(self, path) -> None:
@@ -350,6 +356,8 @@ class ClosedLoopRun:
 
     def close(self):
         try:
+            self.hot.close()
+            self.loop.destroy_node()
             self.node.destroy_node()
         finally:
             rclpy.try_shutdown(context=self.context)
