@@ -17,11 +17,30 @@ NODES = {
 }
 
 
+def _effective(path, node_name):
+    """The parameter values a node runs with, started with ``path``."""
+    import importlib
+    import rclpy
+    module, cls = NODES[node_name]
+    rclpy.init(args=['--ros-args', '--params-file', str(path)])
+    node = None
+    try:
+        node = getattr(importlib.import_module(module), cls)()
+        return {name: node.get_parameter(name).value
+                for name in node.list_parameters([], 0).names
+                if node.get_parameter(name).type_.value != 0}
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def test_one_config_per_robot():
     assert {p.stem for p in CONFIGS} >= {'pa', 'paaaa', 'papaa', 'papap', 'aaaaa'}
     for path in CONFIGS:
         cfg = yaml.safe_load(path.read_text())
-        assert set(cfg) == {'/**', 'planner', 'sim', 'controller'}, path.name
+        # only what differs from the defaults: a section may be left out
+        assert {'/**', 'planner', 'sim'} <= set(cfg) <= {'/**', *NODES}, path.name
         shared = cfg['/**']['ros__parameters']
         assert shared['robot.pattern'] == path.stem.upper()
         assert shared['use_sim_time'] is True
@@ -29,13 +48,18 @@ def test_one_config_per_robot():
         n = len(path.stem)
         sim = cfg['sim']['ros__parameters']
         assert len(sim['initial_position']) == n == len(sim['initial_velocity'])
-        # the planner checks plans with the controller's law and rate
-        ctl, pln = cfg['controller']['ros__parameters'], cfg['planner']['ros__parameters']
-        assert pln['verify.control_period'] == ctl['control_period']
-        for g in ('kp', 'kd'):
-            assert [pln[f'verify.gains.{g}']] == ctl[f'gains.{g}']
-        for g in ('kp_joint', 'kd_joint'):
-            assert pln[f'verify.gains.{g}'] == ctl[f'gains.{g}']
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=lambda p: p.stem)
+def test_the_planner_checks_plans_with_the_controllers_law_and_rate(path):
+    """With each file (and the defaults it leaves), the planner's closed-loop
+    check runs the controller's period and gains."""
+    pln, ctl = _effective(path, 'planner'), _effective(path, 'controller')
+    assert pln['verify.control_period'] == ctl['control_period']
+    for g in ('kp', 'kd'):
+        assert [pln[f'verify.gains.{g}']] == list(ctl[f'gains.{g}'])
+    for g in ('kp_joint', 'kd_joint'):
+        assert pln[f'verify.gains.{g}'] == ctl[f'gains.{g}']
 
 
 def _floats_are_floats(section, where):
@@ -53,7 +77,7 @@ def test_node_declares_every_parameter_it_is_given(path, node_name):
     module, cls = NODES[node_name]
     cfg = yaml.safe_load(Path(path).read_text())
     given = dict(cfg['/**']['ros__parameters'])
-    given.update(cfg[node_name]['ros__parameters'])
+    given.update(cfg.get(node_name, {}).get('ros__parameters', {}))
     assert not _floats_are_floats(given, path.name)
     rclpy.init(args=['--ros-args', '--params-file', str(path)])
     node = None
