@@ -5,7 +5,7 @@ loop and checks what the others do, on their topics and exit codes only:
 the simulator goes to zero torque when its controller stops commanding it
 (realtime mode), a controller that comes back commands it again, and a
 planner that stops or dies in the middle of a request leaves its client
-with an answer or a clear exit code, never a hang.
+with an answer or a clear exit code (5: the planner left), never a hang.
 """
 
 import signal
@@ -113,12 +113,13 @@ def test_a_frozen_planner_answers_once_it_runs_again(launch):
 def test_a_planner_killed_in_a_request_gives_its_client_an_exit_and_a_new_one_serves(launch):
     node = planner(launch)
     node.wait_for_output(r'planning swing-ups for', timeout=120.0)
-    client = plan_client(launch, '--seed', '1', '--timeout', '30')
+    client = plan_client(launch, '--seed', '1', '--timeout', '600')
     client.wait_for_output(r'progress: ', timeout=120.0)
     node.send_signal(signal.SIGKILL)
     node.wait(timeout=10.0)
-    code = client.wait(timeout=120.0)
-    assert code not in (0, None), client.describe()
+    # the client notices the planner leave the graph (long before --timeout)
+    assert client.wait(timeout=120.0) == 5, client.describe()
+    assert 'left the graph' in client.output()
     again = planner(launch, name='planner2')
     again.wait_for_output(r'planning swing-ups for', timeout=120.0)
     second = plan_client(launch, '--seed', '1', '--timeout', '600')

@@ -32,6 +32,15 @@ STATUS_NAMES = {getattr(GoalStatus, k): k[len('STATUS_'):].lower()
 #: the client (DDS discovery runs both ways)
 RESEND_AFTER = 2.0
 MAX_SENDS = 5
+#: s the action server may be missing from the graph while a goal runs
+#: before the client stops waiting for its result (a planner that died
+#: leaves the graph once DDS notices: at once on a clean exit, within the
+#: participant's lease after a SIGKILL)
+SERVER_GONE_AFTER = 3.0
+
+
+class ServerGone(ConnectionError):
+    """The action server left the graph while a goal was running."""
 
 #: what a rejected goal is answered with here: the node rejects a goal only
 #: while it plans another request
@@ -130,9 +139,22 @@ class PlanGoal:
 
     def _result(self, spin_once, timeout: float) -> GoalOutcome:
         future = self.handle.get_result_async()
-        if not spin_until(spin_once, future.done, timeout):
-            raise TimeoutError(f'{self.name}: no result within '
-                               f'{timeout:.0f} s')
+        deadline = time.monotonic() + timeout
+        missing_since = None
+        while not future.done():
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f'{self.name}: no result within '
+                                   f'{timeout:.0f} s')
+            if self.client.server_is_ready():
+                missing_since = None
+            elif missing_since is None:
+                missing_since = now
+            elif now - missing_since > SERVER_GONE_AFTER:
+                self.handle, self._sends = None, []
+                raise ServerGone(f'{self.name}: the planner left the graph '
+                                 f'before answering (it stopped or died)')
+            spin_once()
         answer = future.result()
         self.handle, self._sends = None, []
         return GoalOutcome(True, answer.status, answer.result)

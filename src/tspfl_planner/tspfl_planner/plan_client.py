@@ -10,7 +10,8 @@ Progress is one updating line on a terminal, plain lines in a pipe or a
 file (``--quiet``: none). ``--service NAME`` calls the service of that name
 instead (no progress, no cancel). Exit code: 0 for a verified plan, 1 for
 any other answer, 3 when the planner is not available, 4 without an answer
-within --timeout, 130 when cancelled with Ctrl-C.
+within --timeout, 5 when the planner left the graph while planning (it
+stopped or died), 130 when cancelled with Ctrl-C.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from tspfl_msgs.srv import PlanSwingUp
 
-from tspfl_planner.plan_action import (ERROR_NAMES, PlanGoal,
+from tspfl_planner.plan_action import (ERROR_NAMES, PlanGoal, ServerGone,
                                        goal_from_request, spin_until)
 from tspfl_planner.progress_display import ProgressDisplay
 
@@ -239,6 +240,10 @@ def _run_goal(node, spin_once, req, args):
         goal.cancel(spin_once, timeout=5.0)
         print(f'plan_client: {exc}', file=sys.stderr)
         return 4
+    except ServerGone as exc:
+        display.finish()
+        print(f'plan_client: {exc}', file=sys.stderr)
+        return 5
     display.finish()
     if outcome.accepted:
         print(f'goal {outcome.status_name} ({goal.feedback_count} feedback '
