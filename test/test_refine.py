@@ -59,10 +59,12 @@ def test_compiled_interval_is_rk4_and_pinocchio():
                                    atol=5e-4)
 
 
-def test_assembled_derivatives_are_casadis(monkeypatch):
+@pytest.mark.parametrize('project', [False, True])
+def test_assembled_derivatives_are_casadis(monkeypatch, project):
     """The constraint Jacobian and the Lagrangian's Hessian the solver is
     given (assembled from the compiled blocks) equal CasADi's automatic
-    derivatives of the same problem."""
+    derivatives of the same problem (the torque cost, and the distance to
+    the warm start of ``project``)."""
     rng = np.random.default_rng(13)
     robot = random_robot('PAA', rng)
     opts = shooting.ShootingOptions()
@@ -79,8 +81,9 @@ def test_assembled_derivatives_are_casadis(monkeypatch):
     nx, nz = 2 * n, 2 * n + l
     with pytest.raises(RuntimeError, match='captured'):
         shooting.solve(fns, np.zeros(nx), np.zeros(nx),
-                       np.zeros((N + 1, nx)), np.zeros((N, l)),
-                       limits=np.ones(l), options=opts)
+                       rng.normal(0.0, 0.5, (N + 1, nx)),
+                       rng.normal(0.0, 0.5, (N, l)),
+                       limits=np.ones(l), options=opts, project=project)
     nlp, solver_opts = captured['nlp'], captured['opts']
     w = nlp['x']
     Z = ca.reshape(w[:nz * N], nz, N)
@@ -134,6 +137,7 @@ def test_linear_guess_runs_from_start_to_end():
 
 
 def _acrobot_balanced(**kw):
+    kw.setdefault('max_time', 900.0)     # a budget, not a time test
     from tspfl_planner.balanced import BalanceOptions
     from tspfl_planner.goals import GoalSpec
     from tspfl_planner.planning import plan_swing_up

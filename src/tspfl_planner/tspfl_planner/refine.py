@@ -7,13 +7,17 @@ straight line from the start to the upright) and returns the knots as a
 ``SearchResult``, so the plan is made dense, checked segment by segment and
 given its feedback exactly as a search's plan is.
 
-The upright has many branches: each absolute link angle pi + 2 pi k_i. The
-first solve ends on the branch the warm start arrives on (k_i from its last
-state), unbounded. With ``unwound`` the solution is then clipped into the
-bounds of goal level 2 (relative joints within +-pi, the base within
-+-2 pi) and solved again ending on the branch of the base alone (every
-relative joint 0): a continuation, because a direct bounded solve from a
-poor guess rarely converges.
+The upright has many branches: each absolute link angle pi + 2 pi k_i.
+With ``unwound`` (goal level 2's bounds: relative joints within +-pi, the
+base within +-2 pi, narrowed by ``bound_margin``) the first solve is the
+bounded problem straight from the guess clipped into the bounds, ending
+on the branch of the base alone (every relative joint 0), at
+``coarse_substeps``. Where that fails and ``continuation`` is on, the
+problem is solved unbounded to the branch the guess arrives on (k_i from
+its last state), the solution clipped into the bounds and solved again.
+Without ``unwound`` only the unbounded solve runs. The last solve, at
+``shooting.substeps``, finds the trajectory of the fine dynamics nearest
+to the coarse one (shooting.solve's ``project``): a few Newton steps.
 """
 
 from __future__ import annotations
@@ -50,6 +54,9 @@ class RefineOptions:
     coarse_substeps: int = 2         # RK4 steps per interval of the first
     #                                  solves (cheaper); the last solve
     #                                  uses shooting.substeps
+    #: when the bounded solve from a guess fails: solve unbounded to the
+    #: branch the guess arrives on, clip into the bounds, solve again
+    continuation: bool = True
     bound_margin: float = 0.1        # rad kept inside the unwound bounds,
     #                                  room for the tracking error in closed
     #                                  loop (goal level 2 tests the motion)
@@ -189,11 +196,13 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
                                        options.stage_tolerance))
         sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=stage,
                     lower=lower, upper=upper, should_stop=should_stop,
-                    progress=counted, max_time=left())
+                    progress=counted, max_time=left(), project=final)
         solves.append(sol)
         return sol
 
     free = np.concatenate([np.full(n, -np.inf), lo_v])
+    lo_q, hi_q = unwound_bounds(n, options.bound_margin)
+    bounded = (np.concatenate([lo_q, lo_v]), np.concatenate([hi_q, -lo_v]))
     last_msg = 'no solve ran'
     for source in attempts:
         if left() <= 0 or (should_stop and should_stop()):
@@ -205,26 +214,39 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
             q_end = robot.upright_state()[0]
             gx, gu, _ = linear_guess(robot, x0, q_end, options.linear_duration,
                                      so.interval)
-        # stage 1: unbounded, to the upright branch the guess arrives on
-        x_end = np.concatenate([q_end, np.zeros(n)])
-        lower, upper = free, -free
-        sol = run(coarse, x_end, gx, gu, lower, upper)
-        stage = 'the unbounded solve'
-        lo_q, hi_q = unwound_bounds(n, options.bound_margin)
-        if sol.converged and options.unwound and not (
-                np.all(sol.x[:, :n] >= lo_q) and np.all(sol.x[:, :n] <= hi_q)):
-            # stage 2: clipped into the unwound bounds, solved again
+        sol = None
+        if options.unwound:
+            # the bounded problem straight from the guess (clipped into
+            # the bounds), ending on the base's branch
             x_end = np.concatenate(
-                [upright_branch(sol.x[-1, :n], unwound=True), np.zeros(n)])
-            gx = sol.x.copy()
-            gx[:, :n] = np.clip(gx[:, :n], lo_q, hi_q)
-            lower = np.concatenate([lo_q, lo_v])
-            upper = np.concatenate([hi_q, -lo_v])
-            sol = run(coarse, x_end, gx, sol.u, lower, upper)
+                [upright_branch(gx[-1, :n], unwound=True), np.zeros(n)])
+            cx = gx.copy()
+            cx[:, :n] = np.clip(cx[:, :n], lo_q, hi_q)
+            lower, upper = bounded
+            sol = run(coarse, x_end, cx, gu, lower, upper)
             stage = 'the unwound solve'
+        if sol is None or (not sol.converged and options.continuation
+                           and left() > 0):
+            # unbounded, to the upright branch the guess arrives on
+            x_end = np.concatenate([q_end, np.zeros(n)])
+            lower, upper = free, -free
+            sol = run(coarse, x_end, gx, gu, lower, upper)
+            stage = 'the unbounded solve'
+            if sol.converged and options.unwound and not (
+                    np.all(sol.x[:, :n] >= lo_q)
+                    and np.all(sol.x[:, :n] <= hi_q)):
+                # clipped into the unwound bounds, solved again
+                x_end = np.concatenate(
+                    [upright_branch(sol.x[-1, :n], unwound=True),
+                     np.zeros(n)])
+                cx = sol.x.copy()
+                cx[:, :n] = np.clip(cx[:, :n], lo_q, hi_q)
+                lower, upper = bounded
+                sol = run(coarse, x_end, cx, sol.u, lower, upper)
+                stage = 'the unwound solve after the unbounded one'
         if sol.converged and (coarse is not fine
                               or sol.max_defect > so.feasible_tolerance):
-            # stage 3: the same problem at the fine substeps, from there
+            # at the fine substeps: the trajectory nearest to that one
             sol = run(fine, x_end, sol.x, sol.u, lower, upper, final=True)
             stage = 'the final solve at the fine substeps'
         if not sol.converged:
@@ -239,7 +261,8 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
             message=(f'refined from the {source} guess to the upright at '
                      f'rest in {sum(s.iterations for s in solves)} IPOPT '
                      f'iterations, {time.perf_counter() - t0:.1f} s (cost '
-                     f'{sol.cost:.2f} N^2 m^2 s, knot defects '
+                     f'{so.interval * float(np.sum(sol.u ** 2)):.2f} N^2 m^2 '
+                     f's, knot defects '
                      f'{sol.max_defect:.0e})'),
             warm_start=source, solves=solves, result=result,
             time=time.perf_counter() - t0)

@@ -63,7 +63,13 @@ class ShootingOptions:
     #: and the end is what the plan needs; IPOPT's optimality test often
     #: takes hundreds of iterations more on these problems (0: off)
     feasible_tolerance: float = 1e-5
-    mu_strategy: str = 'monotone'  # IPOPT's barrier update: or 'adaptive'
+    #: IPOPT's barrier update: 'adaptive' (Mehrotra's probing) takes
+    #: about a third of the iterations of 'monotone' on these problems
+    mu_strategy: str = 'adaptive'
+    mu_init: float = 0.1          # IPOPT's initial barrier parameter
+    #: IPOPT's bound_push and bound_frac: how far the start is moved into
+    #: the bounds (small from a start that already satisfies them)
+    bound_push: float = 1e-2
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
@@ -79,6 +85,11 @@ class ShootingOptions:
             x = getattr(self, name)
             if not (math.isfinite(x) and x >= 0):
                 raise ValueError(f'refine.{name}: must be finite and >= 0, '
+                                 f'got {x}')
+        for name in ('mu_init', 'bound_push'):
+            x = getattr(self, name)
+            if not (math.isfinite(x) and x > 0):
+                raise ValueError(f'refine.{name}: must be finite and > 0, '
                                  f'got {x}')
         if self.mu_strategy not in ('monotone', 'adaptive'):
             raise ValueError(f"refine.mu_strategy: 'monotone' or 'adaptive', "
@@ -213,7 +224,7 @@ class ShootingResult:
 
 def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
           limits, options: ShootingOptions, lower=None, upper=None,
-          should_stop=None, progress=None,
+          should_stop=None, progress=None, project: bool = False,
           max_time: float = math.inf) -> ShootingResult:
     """One IPOPT solve of the problem in the module docstring.
 
@@ -223,6 +234,11 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     motion (None: unbounded). ``should_stop()`` true or ``max_time`` s passed ends the
     solve early (not converged). ``progress(iteration, violation, cost)``
     is called once per iteration.
+
+    ``project``: minimize instead the squared distance to the warm start
+    (rad, rad/s, N m), i.e. find the trajectory of these dynamics nearest
+    to it: from a solution at other substeps this takes a few Newton
+    steps, where the torque cost would pull the iterates away first.
     """
     n, l = fns.n, fns.l
     nx, nz = 2 * n, 2 * n + l
@@ -236,7 +252,14 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     g = ca.vec(fns.F.map(N)(Xk, Uk) - Xnext)
     S = np.tril(np.ones((n, n)))               # q' -> absolute rates
     rates = ca.mtimes(ca.DM(S), Xnext[n:, :])
-    f = dt * ca.sumsqr(Uk) + options.rate_weight * dt * ca.sumsqr(rates)
+    if project:
+        gx = np.asarray(guess_x, dtype=float)
+        w_ref = np.concatenate([np.hstack([gx[:N], np.asarray(
+            guess_u, dtype=float)]).ravel(), gx[N]])
+        f = ca.sumsqr(w - ca.DM(w_ref))
+    else:
+        f = (dt * ca.sumsqr(Uk)
+             + options.rate_weight * dt * ca.sumsqr(rates))
 
     k = np.arange(N)[:, None]
     # constraint Jacobian: the block of interval k is [dF/dx dF/du] at the
@@ -279,7 +302,10 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
     cr, cc, cv = [], [], []
     block_u = 2.0 * dt * np.eye(l)
     block_r = 2.0 * options.rate_weight * dt * S.T @ S
-    for i in range(N + 1):
+    if project:
+        cr = cc = list(range(nw))
+        cv = [2.0] * nw
+    for i in (range(N + 1) if not project else ()):
         base = nz * i
         if i < N:
             r, c = np.nonzero(np.triu(block_u))
@@ -352,6 +378,9 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
         'ipopt.acceptable_constr_viol_tol': 1e-8,
         'ipopt.max_iter': options.max_iterations,
         'ipopt.mu_strategy': options.mu_strategy,
+        'ipopt.mu_init': options.mu_init,
+        'ipopt.bound_push': options.bound_push,
+        'ipopt.bound_frac': min(options.bound_push, 0.5),
         'ipopt.print_level': 0, 'ipopt.sb': 'yes'})
     lim = (1.0 - options.torque_margin) * np.asarray(limits, dtype=float)
     lb = np.full((N, nz), -np.inf)
