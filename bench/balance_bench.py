@@ -8,6 +8,7 @@ while the controller keeps the nominal plan and gains (it is not told).
 
     python bench/balance_bench.py --robots PAAAA --seeds 1-10
     python bench/balance_bench.py --robots PA --seeds 1-3 --guesses linear
+    python bench/balance_bench.py --robots PAPAA --seeds 1 --linear-duration 12
 
 Prints one table of requests and one of robustness; the limit it is
 judged against is printed with it (median request time under 60 s).
@@ -82,6 +83,9 @@ def main(argv=None) -> int:
     ap.add_argument('--guesses', default='',
                     help="warm starts in order, 'search' and 'linear' "
                          "(default: refine.guesses of the robot's config)")
+    ap.add_argument('--linear-duration', type=float, default=0.0,
+                    help='s, horizon of the straight-line guess (default: '
+                         "refine.linear_duration of the robot's config)")
     ap.add_argument('--max-time', type=float, default=900.0,
                     help='s, budget of one request')
     args = ap.parse_args(argv)
@@ -91,7 +95,10 @@ def main(argv=None) -> int:
         guesses = (args.guesses.split(',') if args.guesses else
                    planner_params(pattern).get('refine.guesses',
                                                ['search', 'linear']))
-        balance = BalanceOptions(refine=RefineOptions(guesses=tuple(guesses)))
+        duration = (args.linear_duration or planner_params(pattern).get(
+            'refine.linear_duration', RefineOptions().linear_duration))
+        balance = BalanceOptions(refine=RefineOptions(
+            guesses=tuple(guesses), linear_duration=float(duration)))
         robot = Robot.from_pattern(pattern)
         opts = search_options(pattern).with_overrides(max_time=args.max_time)
         z = np.zeros(robot.n)
@@ -109,6 +116,9 @@ def main(argv=None) -> int:
                        level=out.level,
                        warm=ref.warm_start if ref else '-',
                        iterations=ref.iterations if ref else 0,
+                       solves='+'.join(str(x.iterations) for x in ref.solves)
+                       if ref else '',
+                       duration=plan.duration if plan is not None else 0.0,
                        refine_time=ref.time if ref else 0.0,
                        winding=float(np.max(np.abs(q[:, 1:])))
                        if q.shape[1] > 1 else 0.0,
@@ -140,12 +150,13 @@ def main(argv=None) -> int:
     print('\nRequests (goal level 4, one per seed)')
     print(f'{"robot":6s} {"seed":>4s} {"ok":>3s} {"time s":>7s} '
           f'{"warm":>6s} {"iter":>5s} {"refine s":>8s} {"wind rad":>8s} '
-          f'{"COM turns":>9s} {"peak Nm":>7s}')
+          f'{"COM turns":>9s} {"peak Nm":>7s} {"plan s":>6s}  solves')
     for r in rows:
         print(f'{r["robot"]:6s} {r["seed"]:4d} {"yes" if r["ok"] else "no":>3s}'
               f' {r["wall"]:7.1f} {r["warm"]:>6s} {r["iterations"]:5d} '
               f'{r["refine_time"]:8.1f} {r["winding"]:8.2f} '
-              f'{r["com_turns"]:9.2f} {r["peak"]:7.2f}')
+              f'{r["com_turns"]:9.2f} {r["peak"]:7.2f} {r["duration"]:6.2f}'
+              f'  {r["solves"]}')
     for pattern in args.robots.split(','):
         mine = [r for r in rows if r['robot'] == pattern]
         ok = [r for r in mine if r['ok']]
