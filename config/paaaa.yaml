@@ -82,7 +82,7 @@ planner:
     # (docs/planner.md). The straight-line guess first: the search's plans
     # wind their joints, and from them the unwound solve did not converge.
     refine.guesses: [linear, search]      # warm starts tried in order
-    refine.linear_duration: 8.0           # s, horizon of the straight-line guess
+    refine.linear_duration: 10.0          # s, horizon of the straight-line guess (fewer IPOPT iterations than 8 s)
     balance.hold_time: 10.0               # s of balancing after the plan in the closed-loop check
 
 sim:

@@ -51,6 +51,11 @@ class RefineOptions:
     #: warm-start the next one (the last solve stops at
     #: shooting.feasible_tolerance)
     stage_tolerance: float = 1e-3
+    #: the coarse solves run to IPOPT's optimality test instead of
+    #: stopping at stage_tolerance: about twice the iterations, a torque
+    #: cost about a quarter (PAAAA: 8 against 32 (N m)^2 s), so more of
+    #: the limit is left to the feedback
+    optimize: bool = True
     coarse_substeps: int = 2         # RK4 steps per interval of the first
     #                                  solves (cheaper); the last solve
     #                                  uses shooting.substeps
@@ -192,8 +197,8 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
 
     def run(fns, x_end, gx, gu, lower, upper, final=False):
         stage = so if final else replace(
-            so, feasible_tolerance=max(so.feasible_tolerance,
-                                       options.stage_tolerance))
+            so, feasible_tolerance=0.0 if options.optimize else max(
+                so.feasible_tolerance, options.stage_tolerance))
         sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=stage,
                     lower=lower, upper=upper, should_stop=should_stop,
                     progress=counted, max_time=left(), project=final)
