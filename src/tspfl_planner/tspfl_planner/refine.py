@@ -47,9 +47,9 @@ class RefineOptions:
     #: it found one) and 'linear' (a straight line to the upright)
     guesses: tuple = ('search', 'linear')
     max_joint_speed: float = 0.0     # rad/s bound on every |q_i'| (0: none)
-    #: knot defects (rad, rad/s) at which the first solves stop: they only
-    #: warm-start the next one (the last solve stops at
-    #: shooting.feasible_tolerance)
+    #: knot defects (rad, rad/s) at which the first solves stop when
+    #: ``optimize`` is off: they only warm-start the next one (the last
+    #: solve stops at shooting.feasible_tolerance)
     stage_tolerance: float = 1e-3
     #: the coarse solves run to IPOPT's optimality test instead of
     #: stopping at stage_tolerance: about twice the iterations, a torque

@@ -11,6 +11,10 @@ ends exactly at the upright straight equilibrium at rest:
                optional bounds on q (unwound: |q_i| <= pi for i >= 2,
                |q_1| <= 2 pi, so the COM rises once and no link whirls)
 
+or, to carry a solution over to other substeps (``solve(project=True)``),
+minimize the squared distance to the warm start under the same
+constraints.
+
 x = (q, q'), u the actuated torques held over an interval of ``interval``
 s, theta' the absolute link rates, and F the interval map: ``substeps``
 classical RK4 steps of the closed-form chain dynamics
@@ -127,6 +131,7 @@ class IntervalFunctions:
     def __init__(self, robot: Robot, interval: float, substeps: int, *,
                  log: Optional[Callable[[str], None]] = None):
         self.n = robot.n
+        self.substeps = int(substeps)
         self.actuated = robot.actuated.copy()
         self.l = self.actuated.size
         p = chain.chain_params(robot)
@@ -413,4 +418,4 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
         iterations=int(stats.get('iter_count', state['iter'])),
         cost=float(sol['f']), max_defect=defect,
         time=time.perf_counter() - t_start,
-        t=dt * np.arange(N + 1), x=x, u=u, substeps=options.substeps)
+        t=dt * np.arange(N + 1), x=x, u=u, substeps=fns.substeps)
