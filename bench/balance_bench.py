@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from tspfl_planner.balanced import BalanceOptions, check_balanced
 from tspfl_core.goals import GoalSpec, LEVEL_BALANCED, com_angle_range
+from tspfl_core.model import Robot
+from tspfl_planner.balanced import BalanceOptions, check_balanced
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
-from tspfl_core.model import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT_MEDIAN = 60.0     # s, the target for a whole PAAAA request

@@ -37,13 +37,13 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
-from tspfl_core.pfl import pfl_map, task_space_pfl
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import (Reference, TrackingGains, TrackingLaw,
-                                       tracking_control)
 from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.dynamics import rk4_step
 from tspfl_core.model import Robot
+from tspfl_core.pfl import pfl_map, task_space_pfl
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, TrackingGains, TrackingLaw,
+                                 tracking_control)
 
 TARGET_US = 50.0
 

@@ -23,9 +23,9 @@ import time
 import numpy as np
 
 from tspfl_core import kernels
+from tspfl_core.model import Robot
 from tspfl_planner import search as search_module
 from tspfl_planner.search import SearchOptions
-from tspfl_core.model import Robot
 
 SEGMENT_TOLERANCE = 5e-3
 ROWS = [

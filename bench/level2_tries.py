@@ -18,9 +18,9 @@ import time
 import numpy as np
 
 from tspfl_core.goals import GoalSpec
+from tspfl_core.model import Robot
 from tspfl_planner.planning import plan_swing_up
 from tspfl_planner.search import SearchOptions
-from tspfl_core.model import Robot
 
 BASE = SearchOptions(energy='com', depth_limit=200, max_time=60.0,
                      goal=GoalSpec(level=2))

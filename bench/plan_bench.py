@@ -28,9 +28,9 @@ import time
 
 import numpy as np
 
+from tspfl_core.model import Robot
 from tspfl_planner.planning import plan_swing_up
 from tspfl_planner.search import SearchOptions
-from tspfl_core.model import Robot
 
 PAPER_SIMULATIONS = 1.9e6
 

@@ -14,11 +14,10 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from tspfl_core import balance
-from tspfl_ros.messages import (FEEDBACK_JOINT_TORQUE, fill_feedback,
-                                        fill_hold)
 from tspfl_core.task_space import make_task_space
 from tspfl_core.tracking import ReferenceTrajectory
 from tspfl_msgs.msg import SwingUpPlan, TaskSpacePoint, TaskSpaceTrajectory
+from tspfl_ros.messages import FEEDBACK_JOINT_TORQUE, fill_feedback, fill_hold
 
 
 def _duration(t: float) -> Duration:

@@ -14,8 +14,9 @@ from builtin_interfaces.msg import Duration, Time
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tspfl_msgs.msg import (ControllerState, PlannerStatistics, PlanVerification,
-                            SwingUpPlan, TaskSpacePoint, TaskSpaceTrajectory)
+from tspfl_msgs.msg import (ControllerState, PlannerStatistics,
+                            PlanVerification, SwingUpPlan, TaskSpacePoint,
+                            TaskSpaceTrajectory)
 from tspfl_msgs.srv import PlanSwingUp
 
 PATTERN = 'PAAAA'

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tspfl_core.experiments.acrobot_fig2 import (REFERENCES, acrobot,
-                                                       run)
+from tspfl_core.experiments.acrobot_fig2 import REFERENCES, acrobot, run
 
 
 @pytest.mark.parametrize('reference, de0', [('constant', 0.0),

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from tspfl_core import balance
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import Reference, ReferenceTrajectory
 from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.dynamics import rk4_step
 from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import Reference, ReferenceTrajectory
 
 PERIOD, STEP = 0.002, 0.001
 

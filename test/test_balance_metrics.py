@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_core.metrics import (BalanceMetrics, arrival_index,
-                                balance_metrics, com_polar, com_unwound,
-                                dynamics_consistency, effort_checks,
-                                format_balance, upright_deviation)
 from tspfl_bringup.summary import RunSummary, format_summary, summarize_motion
 from tspfl_core.goals import GoalSpec
+from tspfl_core.metrics import (BalanceMetrics, arrival_index, balance_metrics,
+                                com_polar, com_unwound, dynamics_consistency,
+                                effort_checks, format_balance,
+                                upright_deviation)
 from tspfl_core.model import Robot
 from tspfl_core.simulator import Simulator
 

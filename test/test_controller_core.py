@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from msg_samples import make_plan
-from tspfl_controller.controller_core import (
-    BALANCING, HOLDING, IDLE, SAFE, TRACKING, ControllerCore, CoreSettings,
-    PlanRefused)
+from tspfl_controller.controller_core import (BALANCING, HOLDING, IDLE, SAFE,
+                                              TRACKING, ControllerCore,
+                                              CoreSettings, PlanRefused)
 from tspfl_controller.supervision import ReplanSettings
 from tspfl_core.model import Robot
 from tspfl_core.tracking import TrackingGains

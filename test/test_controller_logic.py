@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from tspfl_core.pfl import pfl_map
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import (Reference, ReferenceTrajectory,
-                                       TrackingGains, tracking_control)
 from tspfl_core.model import Robot
+from tspfl_core.pfl import pfl_map
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, ReferenceTrajectory, TrackingGains,
+                                 tracking_control)
 
 
 # -- the tracking law --------------------------------------------------------

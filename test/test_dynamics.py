@@ -10,10 +10,9 @@ from hypothesis import strategies as st
 
 from math_helpers import random_state
 from tspfl_core.dynamics import (NonFiniteStateError, center_of_mass,
-                                check_state, forward_dynamics,
-                                kinetic_energy, potential_energy, rk4_step,
-                                simulate, split_dynamics, total_energy,
-                                upright_energy)
+                                 check_state, forward_dynamics, kinetic_energy,
+                                 potential_energy, rk4_step, simulate,
+                                 split_dynamics, total_energy, upright_energy)
 from tspfl_core.model import Robot
 
 G = 9.81

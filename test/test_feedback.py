@@ -11,18 +11,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tspfl_ros.messages import PlanError, reference_from_msg
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import (Reference, ReferenceTrajectory,
-                                       TrackingGains, tracking_control)
-from tspfl_planner import feedback
 from tspfl_core import kernels
+from tspfl_core.balance import lqr_gains
+from tspfl_core.dynamics import rk4_step
+from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, ReferenceTrajectory, TrackingGains,
+                                 tracking_control)
+from tspfl_planner import feedback
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
 from tspfl_planner.search import SearchOptions
 from tspfl_planner.verify import track_in_closed_loop
-from tspfl_core.dynamics import rk4_step
-from tspfl_core.model import Robot
-from tspfl_core.balance import lqr_gains
+from tspfl_ros.messages import PlanError, reference_from_msg
 
 
 def random_reference(robot, rng, p=2):

@@ -4,11 +4,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tspfl_core.pfl import pfl_map
-from tspfl_core.task_space import make_task_space
 from tspfl_core import kernels
 from tspfl_core.dynamics import rk4_step, split_dynamics, total_energy
 from tspfl_core.model import Robot
+from tspfl_core.pfl import pfl_map
+from tspfl_core.task_space import make_task_space
 from math_helpers import PATTERNS
 
 

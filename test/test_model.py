@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from math_helpers import PATTERNS, random_state
 from tspfl_core.dynamics import split_dynamics
 from tspfl_core.model import (ModelSpecError, Robot, from_urdf, make_spec,
-                             to_urdf)
+                              to_urdf)
 
 
 def test_default_is_the_paper_robot():

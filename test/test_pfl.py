@@ -16,12 +16,11 @@ import pytest
 
 from math_helpers import (PATTERNS, random_state, random_v, reference_law,
                           true_task_acceleration)
-from tspfl_core.pfl import (NULL_SPACE_MODES, apply_torque_limits,
-                                  pd_task_acceleration, pfl_map,
-                                  task_space_pfl)
-from tspfl_core.task_space import TASK_SPACES, make_task_space
 from tspfl_core.dynamics import NonFiniteStateError, split_dynamics
 from tspfl_core.model import Robot
+from tspfl_core.pfl import (NULL_SPACE_MODES, apply_torque_limits,
+                            pd_task_acceleration, pfl_map, task_space_pfl)
+from tspfl_core.task_space import TASK_SPACES, make_task_space
 
 #: |y'' - v| <= REL * max(1, |v|) (inf-norms): 1e-8 relative.
 REL = 1e-8

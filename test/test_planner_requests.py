@@ -24,8 +24,7 @@ from tspfl_planner.planner_parameters import (MAX_SEED, NODE_DEFAULTS,
                                               default_values, node_options)
 from tspfl_planner.planning import (MAX_START_ANGLE, MAX_START_SPEED,
                                     plan_swing_up)
-from tspfl_planner.requests import (REQUEST_FIELDS, field_names,
-                                    options_for)
+from tspfl_planner.requests import REQUEST_FIELDS, field_names, options_for
 from tspfl_planner.search import SearchOptions
 from tspfl_ros.parameters import check
 

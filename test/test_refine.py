@@ -9,13 +9,13 @@ import pytest
 
 from math_helpers import random_robot
 
+from tspfl_core import chain, chain_symbolic
+from tspfl_core.dynamics import forward_dynamics, rk4_step
+from tspfl_core.goals import LEVEL_BALANCED, upright_deviation
+from tspfl_core.model import Robot
 from tspfl_planner import shooting
 from tspfl_planner.refine import (RefineOptions, linear_guess, refine,
                                   upright_branch)
-from tspfl_core.goals import LEVEL_BALANCED, upright_deviation
-from tspfl_core import chain, chain_symbolic
-from tspfl_core.dynamics import forward_dynamics, rk4_step
-from tspfl_core.model import Robot
 
 
 @pytest.mark.parametrize('pattern', ['PA', 'PAAAA', 'PAPAP', 'AAAAA'])

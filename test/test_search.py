@@ -5,16 +5,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tspfl_core.task_space import make_task_space
+from tspfl_core.dynamics import rk4_step
 from tspfl_core.goals import GoalSpec, goal_levels
-from tspfl_planner.densify import densify
-from tspfl_planner.planning import (ERROR_NO_PLAN, ERROR_TIMEOUT,
-                                    plan_swing_up)
+from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
 from tspfl_planner import search as search_module
+from tspfl_planner.densify import densify
+from tspfl_planner.planning import ERROR_NO_PLAN, ERROR_TIMEOUT, plan_swing_up
 from tspfl_planner.search import SearchOptions, prune, search
 from tspfl_planner.verify import verify_segments
-from tspfl_core.dynamics import rk4_step
-from tspfl_core.model import Robot
 
 SMALL = SearchOptions(actions_per_dim=5, depth_limit=6, nodes_per_depth=40)
 

@@ -9,7 +9,7 @@ from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.dynamics import NonFiniteStateError, simulate
 from tspfl_core.model import Robot
 from tspfl_core.simulator import (REFUSAL_KINDS, CommandChecker, CommandError,
-                                 Simulator, check_command, period_steps)
+                                  Simulator, check_command, period_steps)
 
 
 @pytest.fixture(scope='module')

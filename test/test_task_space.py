@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from math_helpers import random_state
-from tspfl_core.task_space import (TASK_SPACES, JointCoordinates,
-                                         PointPolar, TaskSpace, TaskState,
-                                         make_task_space, wrap_angle)
 from tspfl_core.dynamics import NonFiniteStateError
 from tspfl_core.model import Robot
+from tspfl_core.task_space import (TASK_SPACES, JointCoordinates, PointPolar,
+                                   TaskSpace, TaskState, make_task_space,
+                                   wrap_angle)
 
 FD_PATTERNS = ('PA', 'AP', 'PAAAA', 'PAPAP', 'PAPAAPAAPA')
 

@@ -9,11 +9,11 @@ import zlib
 import numpy as np
 import pytest
 
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import (Reference, TrackingGains, TrackingLaw,
-                                       tracking_control)
 from tspfl_core.dynamics import NonFiniteStateError
 from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import (Reference, TrackingGains, TrackingLaw,
+                                 tracking_control)
 
 FIELDS = ('tau', 'tau_unclipped', 'v', 'y', 'dy', 'error')
 

@@ -19,11 +19,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
+from tspfl_core.model import Robot
 from tspfl_msgs.msg import SwingUpPlan
-from tspfl_ros.messages import plan_to_msg
 from tspfl_planner.planner_node import NODE_DEFAULTS
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
-from tspfl_core.model import Robot
+from tspfl_ros.messages import plan_to_msg
 from tspfl_ros.spinning import run_node
 
 

@@ -50,13 +50,13 @@ from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
+from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
+                                          ReplanSettings, target_point)
 from tspfl_core.balance import (BALANCING as PHASE_BALANCING, LEFT_REGION,
                                 TRACKING as PHASE_TRACKING, PlanLaws)
 from tspfl_core.task_space import PointPolar, make_task_space
 from tspfl_core.tracked_plan import FEEDBACK_JOINT_TORQUE
 from tspfl_core.tracking import TrackingGains
-from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
-                                          ReplanSettings, target_point)
 
 #: tspfl_msgs/ControllerState.MODE_* (test_controller_core.py compares them)
 IDLE, TRACKING, HOLDING, SAFE, BALANCING = 0, 1, 2, 3, 4

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from typing import Any, Dict
 
-from tspfl_ros.parameters import Param
-from tspfl_controller.plan_relay import PARAM as RELAY_PARAM
-from tspfl_core.tracking import TrackingGains
 from tspfl_controller.controller_core import CoreSettings
+from tspfl_controller.plan_relay import PARAM as RELAY_PARAM
 from tspfl_controller.supervision import ReplanSettings
+from tspfl_core.tracking import TrackingGains
+from tspfl_ros.parameters import Param
 
 _G = TrackingGains()
 _R = ReplanSettings()

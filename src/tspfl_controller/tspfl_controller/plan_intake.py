@@ -25,8 +25,8 @@ from typing import Callable, List, Optional, Tuple
 import numpy as np
 
 from tspfl_ros.messages import (MAX_FEEDBACK_GAINS, MAX_PLAN_POINTS,
-                                MAX_PLAN_WIDTH, PlanArrays, PlanError,
-                                Ragged, tracked_from_arrays)
+                                MAX_PLAN_WIDTH, PlanArrays, PlanError, Ragged,
+                                tracked_from_arrays)
 
 #: s: the interpreter's thread switch interval while the controller runs
 SWITCH_INTERVAL = 2e-4

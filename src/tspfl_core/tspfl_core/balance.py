@@ -35,15 +35,14 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from tspfl_core.task_space import (TaskSpace, frozen_instance,
-                                         make_task_space)
-from tspfl_core.tracking import (Reference, ReferenceTrajectory,
-                                       TrackingOutput, feedback_gain_count)
 from tspfl_core.chain import ChainParams, chain_params, rk4_steps
 from tspfl_core.dynamics import check_state
 from tspfl_core.model import Robot
 from tspfl_core.simulator import period_steps
+from tspfl_core.task_space import TaskSpace, frozen_instance, make_task_space
 from tspfl_core.tracked_plan import FEEDBACK_JOINT_TORQUE
+from tspfl_core.tracking import (Reference, ReferenceTrajectory,
+                                 TrackingOutput, feedback_gain_count)
 
 #: central-difference step of the period map (rad, rad/s, N m)
 EPS = 1e-6

@@ -47,10 +47,10 @@ from typing import Optional
 import numpy as np
 import pinocchio as pin
 
-from tspfl_core.task_space import (TaskSpace, TaskState, frozen_instance,
-                                         task_error)
 from tspfl_core.dynamics import check_state
 from tspfl_core.model import Robot
+from tspfl_core.task_space import (TaskSpace, TaskState, frozen_instance,
+                                   task_error)
 
 #: Null-space choices for Theorem 2.
 NULL_SPACE_MODES = ('none', 'reference', 'min_torque')

@@ -38,12 +38,12 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from tspfl_core.pfl import CLOSED_FORM_MIN_RATIO2, pfl_map
-from tspfl_core.task_space import PointPolar, TaskSpace, frozen_instance
-from tspfl_core.tracking_kernel import ANGLE, RADIUS, STATUS_OK, track
 from tspfl_core.chain import chain_params
 from tspfl_core.dynamics import check_state
 from tspfl_core.model import Robot
+from tspfl_core.pfl import CLOSED_FORM_MIN_RATIO2, pfl_map
+from tspfl_core.task_space import PointPolar, TaskSpace, frozen_instance
+from tspfl_core.tracking_kernel import ANGLE, RADIUS, STATUS_OK, track
 
 Gain = Union[float, Sequence[float]]
 

@@ -27,19 +27,19 @@ from typing import Optional
 
 import numpy as np
 
-from tspfl_core.balance import (HoldLaw, TorqueFeedbackLaw,
-                                      joint_tvlqr, upright_hold_gain)
+from tspfl_core.balance import (HoldLaw, TorqueFeedbackLaw, joint_tvlqr,
+                                upright_hold_gain)
+from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.goals import (LEVEL_BALANCED, LEVEL_COM_UPRIGHT,
-                                 upright_deviation)
+                              upright_deviation)
+from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracked_plan import Hold
 from tspfl_planner.densify import densify
 from tspfl_planner.progress import poll, report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import state_level, verify_segments
-from tspfl_core.task_space import make_task_space
-from tspfl_core.chain import chain_params, rk4_steps
-from tspfl_core.model import Robot
-from tspfl_core.tracked_plan import Hold
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,9 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from tspfl_core.tracking import ReferenceTrajectory
 from tspfl_core import kernels
-from tspfl_planner.search import (PLANNING_TASKS, TASK_COORD_NAMES,
-                                  SearchResult)
+from tspfl_core.tracking import ReferenceTrajectory
+from tspfl_planner.search import PLANNING_TASKS, TASK_COORD_NAMES, SearchResult
 
 
 SAMPLE_PERIOD = 0.005   # s, longest time between two samples of a plan

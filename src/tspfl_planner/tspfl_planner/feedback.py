@@ -35,13 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tspfl_core.tracking import (ReferenceTrajectory, TrackingGains,
-                                       feedback_gain_count)
 from tspfl_core import kernels
-from tspfl_planner.progress import poll
-from tspfl_core.task_space import PLANNING_TASKS
-from tspfl_core.simulator import period_steps
 from tspfl_core.balance import lqr_gains
+from tspfl_core.simulator import period_steps
+from tspfl_core.task_space import PLANNING_TASKS
+from tspfl_core.tracking import (ReferenceTrajectory, TrackingGains,
+                                 feedback_gain_count)
+from tspfl_planner.progress import poll
 
 #: central-difference step (rad, rad/s and task acceleration units)
 _EPS = 1e-6

@@ -10,18 +10,18 @@ from typing import Optional
 
 import numpy as np
 
-from tspfl_core.tracking import TrackingGains
 from tspfl_core import kernels
-from tspfl_planner.balanced import BalanceOptions, attempt_balanced
 from tspfl_core.goals import LEVEL_BALANCED
-from tspfl_planner.feedback import FeedbackOptions, design_feedback
+from tspfl_core.model import Robot
+from tspfl_core.simulator import period_steps
+from tspfl_core.tracking import TrackingGains
+from tspfl_planner.balanced import BalanceOptions, attempt_balanced
 from tspfl_planner.densify import Plan, densify
+from tspfl_planner.feedback import FeedbackOptions, design_feedback
 from tspfl_planner.progress import Cancelled, poll, report
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import (ClosedLoopReport, SegmentReport,
                                   track_in_closed_loop, verify_segments)
-from tspfl_core.model import Robot
-from tspfl_core.simulator import period_steps
 
 # Outcome codes; the same values as tspfl_msgs/srv/PlanSwingUp ERROR_*
 # (test/test_planner_requests.py compares them with the generated classes).

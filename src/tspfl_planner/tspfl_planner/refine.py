@@ -29,13 +29,12 @@ from typing import Callable, List, Optional
 
 import numpy as np
 
-from tspfl_core.goals import (LEVEL_BALANCED, goal_levels, whirl_bounds,
-                                 wrap)
+from tspfl_core.goals import LEVEL_BALANCED, goal_levels, whirl_bounds, wrap
 from tspfl_core.kernels import chain_params, point_polar_batch
+from tspfl_core.model import Robot
 from tspfl_planner.search import SearchOptions, SearchResult, SearchStats
 from tspfl_planner.shooting import (IntervalFunctions, ShootingOptions,
                                     ShootingResult, solve)
-from tspfl_core.model import Robot
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,11 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from tspfl_core import kernels
-from tspfl_core.task_space import PLANNING_TASKS, TASK_COORD_NAMES
-from tspfl_core.goals import (GoalSpec, LEVEL_NAMES, goal_levels,
-                                 whirl_bounds, wrap)
-from tspfl_planner.progress import NAN, report
+from tspfl_core.goals import (GoalSpec, LEVEL_NAMES, goal_levels, whirl_bounds,
+                              wrap)
 from tspfl_core.model import Robot
+from tspfl_core.task_space import PLANNING_TASKS, TASK_COORD_NAMES
+from tspfl_planner.progress import NAN, report
 
 #: s of motion between goal tests along a step (the goal region is crossed
 #: in a few tens of ms at the speeds of a swing-up)

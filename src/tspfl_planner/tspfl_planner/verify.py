@@ -22,13 +22,13 @@ from typing import Optional
 
 import numpy as np
 
-from tspfl_core.task_space import make_task_space
-from tspfl_core.tracking import TrackingGains, TrackingLaw
-from tspfl_core.goals import GoalSpec, goal_levels, wrap
-from tspfl_planner.progress import poll
 from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.dynamics import rk4_step
+from tspfl_core.goals import GoalSpec, goal_levels, wrap
 from tspfl_core.model import Robot
+from tspfl_core.task_space import make_task_space
+from tspfl_core.tracking import TrackingGains, TrackingLaw
+from tspfl_planner.progress import poll
 
 
 @dataclass

@@ -63,12 +63,11 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from tspfl_recording.bag_reader import Bag, BagReadError, read_bag
 from tspfl_core.goals import GoalSpec, wrap
 from tspfl_core.metrics import (BalanceMetrics, RunMetrics, balance_metrics,
-                                com_polar, dynamics_consistency,
-                                effort_checks, format_balance, rms,
-                                upright_deviation)
+                                com_polar, dynamics_consistency, effort_checks,
+                                format_balance, rms, upright_deviation)
+from tspfl_recording.bag_reader import Bag, BagReadError, read_bag
 from tspfl_ros.stamps import seconds_of
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'

@@ -27,16 +27,15 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from tspfl_msgs.msg import (PlannerStatistics, PlanVerification, SwingUpPlan,
                             TaskSpacePoint)
 
-from tspfl_core.task_space import TASK_SPACES, PointPolar, make_task_space
-from tspfl_core.tracking import (ReferenceTrajectory,
-                                       feedback_gain_count)
 from tspfl_core import kernels
 from tspfl_core.goals import com_angle_range
 from tspfl_core.model import Robot
+from tspfl_core.task_space import TASK_SPACES, PointPolar, make_task_space
 from tspfl_core.task_space import PLANNING_TASKS
 from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, FEEDBACK_KINDS,
                                      FEEDBACK_TASK_ACCELERATION, Hold,
                                      TrackedPlan)
+from tspfl_core.tracking import ReferenceTrajectory, feedback_gain_count
 
 
 class PlanError(ValueError):

@@ -42,10 +42,10 @@ from typing import Callable, Dict, Tuple
 import numpy as np
 import pinocchio as pin
 
-from tspfl_core.pfl import pd_task_acceleration, task_space_pfl
-from tspfl_core.task_space import make_task_space, wrap_angle
 from tspfl_core.dynamics import simulate
 from tspfl_core.model import Robot
+from tspfl_core.pfl import pd_task_acceleration, task_space_pfl
+from tspfl_core.task_space import make_task_space, wrap_angle
 
 #: Link 1 and link 2: lengths (m) and masses (kg) of the Acrobot.
 LENGTHS = (1.0, 2.0)
