@@ -136,7 +136,7 @@ def test_search_stops_within_a_depth(acrobot):
     def stop():
         return bool(reports) and reports[-1].depth >= 3
     # lazy evaluation with many leaves: 21 children at depth 1, 441 at
-    # depth 2, 9261 at depth 3, simulated in batches of 2000
+    # depth 2, 9261 at depth 3
     opts = _opts(nodes_per_depth=2000, actions_per_dim=21)
     res = search(acrobot, z, z, opts, seed=1, should_stop=stop,
                  progress=reports.append)
@@ -144,10 +144,11 @@ def test_search_stops_within_a_depth(acrobot):
     assert res.stats.depth_reached == 2 and not res.found
     depths = [p.depth for p in reports]
     assert depths.count(3) == 1                     # one piece of depth 3
-    # what the last report said is what was simulated: less than the
-    # first batch of depth 3
+    # what the last report said is what was simulated: part of depth 3
+    # (its pieces are sized on the simulation rate, so how large a part
+    # depends on the machine), not all of its 9261 children
     assert res.stats.children_simulated == reports[-1].children_simulated
-    assert 21 + 441 < res.stats.children_simulated < 21 + 441 + 2000
+    assert 21 + 441 < res.stats.children_simulated < 21 + 441 + 9261
     assert res.stats.children_feasible > res.stats.children_simulated
     assert res.q.shape == (3, 2)       # the path to the best leaf so far
 

@@ -4,7 +4,7 @@
                               [--joints 5] [--wait-subscribers 1] [--hold]
 
 Waits (at most --wait-timeout s) until --wait-subscribers subscriptions are
-matched, prints 'MATCHED', then publishes --count messages paced by the wall
+matched and 0.3 s more (the readers' side of the match), prints 'MATCHED', then publishes --count messages paced by the wall
 clock at --rate Hz (absolute deadlines, so a late message does not shift the
 rest), message k stamped k / rate s with positions k * 1e-3 rad, waits until
 every matched reader acknowledged them all, and prints 'PUBLISHED <count>
@@ -61,8 +61,11 @@ def main():
                 print(f'TIMEOUT waiting for {args.wait_subscribers} subscribers', flush=True)
                 return 3
             time.sleep(0.01)
-        # (a reader that has not yet matched this writer back gets every
-        # message by reliable repair: the writer keeps the whole run)
+        # The writer has matched the readers; a reader may not yet have
+        # matched this writer back, and a volatile reader that matches
+        # after a message was written can miss it. The writer cannot see
+        # the other side's match, so it gives discovery a moment to settle.
+        time.sleep(0.3)
         print('MATCHED', flush=True)
         msg = JointState()
         msg.name = [f'joint{i + 1}' for i in range(args.joints)]
