@@ -59,6 +59,10 @@ def test_balancing_after_a_plan_that_ends_upright(launch, probe):
         return sim.describe() + ctl.describe()
     duration = 1.0
     msg = upright_plan_msg(robot, duration, region=1.0)
+    # the probe hears the controller before the plan goes out: in lockstep
+    # the whole 1 s plan can run before a late subscription matches
+    probe.wait_for(lambda: modes, 60, "the controller's first state",
+                   on_timeout=logs)
     probe.publisher('/plan', SwingUpPlan, latched=True).publish(msg)
     probe.wait_for(lambda: any(m.mode == TRACKING for m in modes), 60,
                    'the controller tracking the plan', on_timeout=logs)

@@ -299,6 +299,9 @@ class RecorderNode(Node):
         queue with ``take_message`` (what ``rclpy.wait_for_message`` does),
         up to DRAIN messages: a backlog costs one executor round trip."""
         self._record(channel, data, info)
+        self._drain(channel)
+
+    def _drain(self, channel: _Channel) -> None:
         for data, info in take_queued(
                 lambda: channel.sub, True, self.DRAIN,
                 stop=lambda: channel.sub is None or bool(self.failed)):
@@ -332,6 +335,12 @@ class RecorderNode(Node):
     def _on_flush_timer(self) -> None:
         if self.failed:
             return
+        # What a drain left queued (it stops at DRAIN) may never wake the
+        # executor again once the publisher has gone quiet: the wait set
+        # reports new data, not data still queued. Take it here too.
+        for channel in list(self.channels.values()):
+            if channel.sub is not None:
+                self._drain(channel)
         if self.bag.checkpoint_due():
             try:
                 self._checkpoint()
