@@ -352,7 +352,10 @@ def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
     assert on_disk <= n < 20000
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for _, m in decoded['/joint_states']]
-    assert stamps == [k * 1_000_000 for k in range(n)]
+    # an unbroken run of the publisher's messages (the first few may go by
+    # while the recorder's side of the match settles: at most 50 ms)
+    assert stamps[0] <= 50_000_000
+    assert stamps == [stamps[0] + k * 1_000_000 for k in range(n)]
     info, counts = metadata_counts(bag)
     assert info['custom_data'] == {'tspfl.recorder': 'recording'}
     assert on_disk <= counts['/joint_states'] <= n
