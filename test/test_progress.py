@@ -328,9 +328,9 @@ def test_cancel_messages_say_where():
 
 
 def test_balanced_request_reports_its_refinement(acrobot):
-    """Goal level 4: the search to level 1, then the refinement's
-    iterations (phase 'refinement': iteration, violation, cost), then the
-    checks."""
+    """Goal level 4 from the straight line, the search listed after it:
+    the refinement's iterations (phase 'refinement': iteration, violation,
+    cost), then the checks; the search, not needed, never runs."""
     from tspfl_planner.balanced import BalanceOptions
     from tspfl_core.goals import LEVEL_BALANCED
     from tspfl_planner.planning import plan_swing_up
@@ -339,14 +339,16 @@ def test_balanced_request_reports_its_refinement(acrobot):
     out = plan_swing_up(
         acrobot, np.zeros(2), np.zeros(2),
         _opts(goal=_opts().goal.__class__(level=LEVEL_BALANCED)), seed=1,
-        balance=BalanceOptions(refine=RefineOptions(guesses=('linear',))),
+        balance=BalanceOptions(refine=RefineOptions(
+            guesses=('linear', 'search'))),
         progress=reports.append)
     assert out.success, out.message
+    assert 'search not needed' in out.message
+    assert 'from the linear guess' in out.message
     phases = [p.phase for p in reports]
     firsts = [ph for i, ph in enumerate(phases) if i == 0
               or phases[i - 1] != ph]
-    assert firsts == ['search', 'refinement', 'checks', 'feedback_design',
-                      'checks']
+    assert firsts == ['refinement', 'checks', 'feedback_design', 'checks']
     refining = [p for p in reports if p.phase == 'refinement']
     iterations = [p.iteration for p in refining]
     assert iterations[0] == 0 and iterations == sorted(iterations)
@@ -354,4 +356,31 @@ def test_balanced_request_reports_its_refinement(acrobot):
     last = refining[-1]
     assert math.isfinite(last.constraint_violation) and \
         math.isfinite(last.cost)
-    assert last.depth == reports[phases.index('refinement') - 1].depth
+    assert last.depth == 0 and last.children_simulated == 0
+
+
+def test_balanced_request_runs_the_search_when_the_line_fails(acrobot):
+    """Goal level 4 with the straight line first and IPOPT cut at 2
+    iterations: the line fails, then the search runs (phase 'search' after
+    the first refinement) and its plan is the next warm start."""
+    from tspfl_planner.balanced import BalanceOptions
+    from tspfl_core.goals import LEVEL_BALANCED
+    from tspfl_planner.planning import plan_swing_up
+    from tspfl_planner.refine import RefineOptions
+    from tspfl_planner.shooting import ShootingOptions
+    reports = []
+    out = plan_swing_up(
+        acrobot, np.zeros(2), np.zeros(2),
+        _opts(goal=_opts().goal.__class__(level=LEVEL_BALANCED)), seed=1,
+        balance=BalanceOptions(refine=RefineOptions(
+            guesses=('linear', 'search'), continuation=False,
+            shooting=ShootingOptions(max_iterations=2))),
+        progress=reports.append)
+    assert not out.success
+    assert out.message.startswith('search: '), out.message
+    assert 'from the search guess' in out.message, out.message
+    phases = [p.phase for p in reports]
+    firsts = [ph for i, ph in enumerate(phases) if i == 0
+              or phases[i - 1] != ph]
+    assert firsts[:3] == ['refinement', 'search', 'refinement'], firsts
+    assert reports[-1].children_simulated > 0

@@ -1,8 +1,11 @@
 """Plans that end balanced at the upright (goal level 4; no rclpy).
 
-One attempt: the paper's search (goal level 1) pumps the chain up and
-gives the warm start; the refinement (refine.py) optimizes it to the
-upright straight equilibrium at rest; then the same checks as any plan:
+One attempt: the refinement (refine.py) optimizes a warm start to the
+upright straight equilibrium at rest. The warm starts are tried in the
+order of ``refine.guesses``: the paper's search (goal level 1), which
+pumps the chain up, runs when its turn comes (so not at all when a
+straight line listed before it converges). Then the same checks as any
+plan:
 
 (a) segments: each 20 ms interval re-integrated at 1 ms from its knot
     reproduces the next knot (verify.verify_segments);
@@ -190,27 +193,57 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
     t0 = time.perf_counter()
     balance.validate()
     level1 = replace(opts.goal, level=LEVEL_COM_UPRIGHT)
-    result = search(robot, q0, dq0, opts.with_overrides(goal=level1),
-                    seed=seed, params=params, should_stop=should_stop,
-                    progress=progress)
-    warm = densify(robot, result, params) if result.found else None
-    left = opts.max_time - (time.perf_counter() - t0)
-    done = dict(depth=result.stats.depth_reached,
-                depth_limit=opts.depth_limit,
-                children_simulated=result.stats.children_simulated)
+    searched = {}
+
+    def search_warm_start():
+        """The search to level 1 and its dense plan (None: not found), run
+        when the refinement first needs it: the straight-line guess needs
+        no search, so a request that converges from it skips the search."""
+        if 'result' not in searched:
+            result = search(robot, q0, dq0, opts.with_overrides(
+                goal=level1, max_time=max(
+                    opts.max_time - (time.perf_counter() - t0), 1e-3)),
+                seed=seed, params=params, should_stop=should_stop,
+                progress=progress)
+            searched['result'] = result
+            searched['plan'] = (densify(robot, result, params)
+                                if result.found else None)
+        plan = searched['plan']
+        return None if plan is None else plan.trajectory
+
+    if balance.refine.guesses[0] == 'search':
+        search_warm_start()
+
+    def done():
+        result = searched.get('result')
+        if result is None:
+            return dict(depth=0, depth_limit=opts.depth_limit,
+                        children_simulated=0)
+        return dict(depth=result.stats.depth_reached,
+                    depth_limit=opts.depth_limit,
+                    children_simulated=result.stats.children_simulated)
 
     def refining(iteration, violation, cost):
         # (iterations are counted over all of the refinement's solves: no
         # single cap applies)
         report(progress, phase='refinement', iteration=iteration,
-               constraint_violation=violation, cost=cost, **done)
-    report(progress, phase='refinement', **done)
-    ref = refine(robot, q0, dq0, warm.trajectory if warm else None,
+               constraint_violation=violation, cost=cost, **done())
+    report(progress, phase='refinement', **done())
+    ref = refine(robot, q0, dq0, search_warm_start,
                  options=balance.refine, search_options=opts,
-                 stats=result.stats, should_stop=should_stop,
-                 progress=refining, max_time=left, log=log)
-    found_by = (f'search: {result.message}' if result.found else
-                f'search found no warm start ({result.message})')
+                 should_stop=should_stop, progress=refining,
+                 max_time=opts.max_time - (time.perf_counter() - t0),
+                 log=log)
+    result = searched.get('result')
+    warm = searched.get('plan')
+    if result is None:
+        found_by = 'search not needed'
+    elif result.found:
+        found_by = f'search: {result.message}'
+    else:
+        found_by = f'search found no warm start ({result.message})'
+    if ref.result is not None and result is not None:
+        ref.result.stats = result.stats
     if not ref.found:
         if warm is not None:
             warm.refinement = ref       # what the refinement tried
@@ -219,7 +252,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                                refinement=ref)
     plan = densify(robot, ref.result, params)
     plan.refinement = ref
-    report(progress, phase='checks', **done)
+    report(progress, phase='checks', **done())
     seg = verify_segments(robot, plan, fine_step=verify.fine_step,
                           tolerance=verify.segment_tolerance,
                           should_stop=should_stop)
@@ -228,7 +261,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
         return BalancedAttempt('segments', f'{head}, but the segment check '
                                f'failed: {seg.message}', plan,
                                ref.result.level, ref, seg)
-    report(progress, phase='feedback_design', **done)
+    report(progress, phase='feedback_design', **done())
     poll(should_stop, 'before the feedback design')
     try:
         attach_feedback(robot, plan, balance, period=verify.control_period,
@@ -241,7 +274,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                                f'check not run', plan, ref.result.level, ref,
                                seg)
     goal = plan.result.options.goal
-    report(progress, phase='checks', **done)
+    report(progress, phase='checks', **done())
     cl = check_balanced(robot, plan, physics_step=verify.fine_step,
                         control_period=verify.control_period,
                         hold_time=balance.hold_time, goal=goal,

@@ -125,8 +125,9 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     in the budget depends on the machine).
 
     Goal level 4 (balanced) runs balanced.attempt_balanced instead: the
-    search to level 1 as a warm start, the refinement to the upright at
-    rest (``balance``), the segment check and check (b) with the hold.
+    refinement to the upright at rest (``balance``) from the warm starts
+    of ``balance.refine.guesses`` (the search to level 1 runs when its
+    turn comes), the segment check and check (b) with the hold.
     ``log`` gets one-line notes (e.g. a first compile of the refinement's
     functions).
 

@@ -165,7 +165,9 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
            log: Optional[Callable[[str], None]] = None) -> RefineResult:
     """Optimize a swing-up from (q0, dq0) to the upright at rest.
 
-    ``warm``: a dense plan (``Plan.trajectory``) to start from, or None.
+    ``warm``: a dense plan (``Plan.trajectory``) to start from, None, or
+    a callable returning one or None, called only when the 'search' guess
+    comes up (so a search that is not needed does not run).
     Returns the refined knots as a SearchResult whose options carry goal
     level 4 (``found`` only where every solve converged and the end is
     balanced)."""
@@ -183,6 +185,7 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     lo_v = np.full(n, -speed if speed > 0 else -np.inf)
     attempts = [g for g in options.guesses
                 if g == 'linear' or warm is not None]
+    tried = []
     solves: List[ShootingResult] = []
     iteration = [0]
 
@@ -212,12 +215,19 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
         if left() <= 0 or (should_stop and should_stop()):
             break
         if source == 'search':
-            gx, gu, _ = guess_from_trajectory(robot, warm, so.interval)
+            traj = warm() if callable(warm) else warm
+            if traj is None:
+                last_msg = 'the search gave no warm start'
+                continue
+            if left() <= 0:
+                break
+            gx, gu, _ = guess_from_trajectory(robot, traj, so.interval)
             q_end = upright_branch(gx[-1, :n], unwound=False)
         else:
             q_end = robot.upright_state()[0]
             gx, gu, _ = linear_guess(robot, x0, q_end, options.linear_duration,
                                      so.interval)
+        tried.append(source)
         sol = None
         if options.unwound:
             # the bounded problem straight from the guess (clipped into
@@ -275,7 +285,7 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     if should_stop and should_stop():
         last_msg = f'cancelled ({last_msg})'
     return RefineResult(found=False, message=f'refinement failed: {last_msg}',
-                        warm_start=attempts[-1] if attempts else 'none',
+                        warm_start=tried[-1] if tried else 'none',
                         solves=solves, result=None,
                         time=time.perf_counter() - t0)
 
