@@ -124,7 +124,7 @@ def role_replay(args):
     sys.path.insert(0, str(REPO / 'test' / 'helpers'))
     from publish_plan import make_plan_msg
     from tspfl_controller import controller_node
-    from tspfl_ros.messages import seconds
+    from tspfl_ros.stamps import seconds_of as seconds
     from tspfl_sim import sim_node
     rclpy.init(args=['--ros-args', '--params-file', args.config,
                      '-p', 'controller:replan.enabled:=false',

@@ -245,3 +245,28 @@ def test_a_restarted_simulator_is_commanded_again(launch, probe):
     assert 'the simulator started again' in out, out
     assert any(any(c.effort) for c in commands.since(n))
     assert ctl.is_running() and sim2.is_running()
+
+
+def test_a_destroyed_controller_leaves_no_helper_process():
+    """A controller built in another program (here this test's) and then
+    destroyed ends its plan relay's process: the relay, left running,
+    would stay on /plan as a reader every later plan is sent to."""
+    import time
+    import rclpy
+    from conftest import REPO
+    rclpy.init(args=['--ros-args', '--params-file',
+                     str(REPO / 'config' / 'paaaa.yaml')])
+    try:
+        from tspfl_controller.controller_node import ControllerNode
+        node = ControllerNode()
+        deadline = time.monotonic() + 60.0
+        while node.relay.proc is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc = node.relay.proc
+        assert proc is not None and proc.poll() is None
+        node.destroy_node()
+        assert proc.wait(timeout=10.0) is not None
+        time.sleep(0.5)             # (the relay's thread must not start another)
+        assert node.relay.proc is proc
+    finally:
+        rclpy.try_shutdown()

@@ -335,17 +335,20 @@ class ControllerNode(Node):
         self.state_pub.publish(s)
 
 
-def _close(node):
-    if node.relay is not None:
-        node.relay.close()
-    node.intake.close()
-    node.loop.destroy_node()
-    node.destroy_node()
+    def destroy_node(self) -> None:
+        """Also ends the plan relay's process, the intake's worker and the
+        loop's node (a controller built in another program, then destroyed,
+        leaves no helper process behind)."""
+        if self.relay is not None:
+            self.relay.close()
+        self.intake.close()
+        self.loop.destroy_node()
+        super().destroy_node()
 
 
 def main(args=None):
     run_node('controller', ControllerNode,
-             lambda node: spin_loop_and_rest(node.loop, node), _close, args)
+             lambda node: spin_loop_and_rest(node.loop, node), args=args)
 
 
 if __name__ == '__main__':

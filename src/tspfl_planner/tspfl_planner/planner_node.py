@@ -217,6 +217,10 @@ class PlannerNode(Node):
             self.publisher.publish(resp.plan)
         return resp
 
+    def destroy_node(self) -> None:
+        self._stopping = True   # a search in progress stops at its next piece
+        super().destroy_node()
+
 
 def _spin(node):
     executor = MultiThreadedExecutor(num_threads=3)
@@ -224,13 +228,8 @@ def _spin(node):
     executor.spin()
 
 
-def _close(node):
-    node._stopping = True   # a search in progress stops at its next piece
-    node.destroy_node()
-
-
 def main(args=None):
-    run_node('planner', PlannerNode, _spin, _close, args)
+    run_node('planner', PlannerNode, _spin, args=args)
 
 
 if __name__ == '__main__':

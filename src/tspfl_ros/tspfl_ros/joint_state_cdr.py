@@ -30,6 +30,8 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from tspfl_ros.stamps import ns_of
+
 _HEADER = b'\x00\x01\x00\x00'          # CDR_LE, no options
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
@@ -94,8 +96,7 @@ class JointStateWriter:
                 a[:] = np.arange(a.size) * np.pi + k - 1e-300
             stamp = 1_234_567_890_123_456_789
             m = deserialize_message(self.pack(stamp), JointState)
-            return (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                    == stamp and m.header.frame_id == self.frame_id
+            return (ns_of(m.header.stamp) == stamp and m.header.frame_id == self.frame_id
                     and list(m.name) == self.names
                     and all(np.array(got).tobytes() == a.tobytes()
                             for got, a in zip((m.position, m.velocity,

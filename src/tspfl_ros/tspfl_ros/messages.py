@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectoryPoint
 from tspfl_msgs.msg import (PlannerStatistics, PlanVerification, SwingUpPlan,
                             TaskSpacePoint)
@@ -36,15 +35,11 @@ from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, FEEDBACK_KINDS,
                                      FEEDBACK_TASK_ACCELERATION, Hold,
                                      TrackedPlan)
 from tspfl_core.tracking import ReferenceTrajectory, feedback_gain_count
+from tspfl_ros.stamps import duration_of, seconds_of
 
 
 class PlanError(ValueError):
     """A plan message that cannot be tracked by this robot; says why."""
-
-
-def seconds(duration) -> float:
-    """builtin_interfaces Duration or Time -> s."""
-    return duration.sec + 1e-9 * duration.nanosec
 
 
 def plan_key(msg) -> tuple:
@@ -221,8 +216,8 @@ def arrays_from_msg(msg) -> PlanArrays:
         task_space=ts.task_space,
         coordinate_names=tuple(ts.coordinate_names),
         coordinate_units=tuple(ts.coordinate_units),
-        t=np.array([seconds(p.time_from_start) for p in jt.points]),
-        t_task=np.array([seconds(p.time_from_start) for p in ts.points]),
+        t=np.array([seconds_of(p.time_from_start) for p in jt.points]),
+        t_task=np.array([seconds_of(p.time_from_start) for p in ts.points]),
         joint={f: rows_of(getattr(p, f) for p in jt.points)
                for f in ('positions', 'velocities', 'accelerations',
                          'effort')},
@@ -395,11 +390,6 @@ def fill_hold(msg, position, gain, period: float, region: float) -> None:
 UNITS = {'angle': 'rad', 'radius': 'm'}
 
 
-def duration(seconds: float) -> Duration:
-    ns = int(round(seconds * 1e9))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def plan_to_msg(robot, outcome, *, seed: int, header,
                 verify_step: float, segment_tolerance: float) -> SwingUpPlan:
     plan = outcome.plan
@@ -422,7 +412,7 @@ def plan_to_msg(robot, outcome, *, seed: int, header,
     ts.coordinate_names = list(plan.task_names)
     ts.coordinate_units = [UNITS[c] for c in PLANNING_TASKS[plan.task][1]]
     for k in range(tr.t.size):
-        stamp = duration(tr.t[k])
+        stamp = duration_of(tr.t[k])
         jt.points.append(JointTrajectoryPoint(
             positions=tr.q[k].tolist(), velocities=tr.dq[k].tolist(),
             accelerations=tr.ddq[k].tolist(), effort=tr.tau[k].tolist(),

@@ -245,13 +245,13 @@ def spin_until_shutdown(spin, node) -> None:
             raise
 
 
-def run_node(label: str, make_node, spin, close=None, args=None) -> None:
+def run_node(label: str, make_node, spin, args=None) -> None:
     """The main() of every tspfl node, in the Jazzy idiom: init, build the
     node, spin until Ctrl-C or shutdown, then destroy and shut down.
 
     A ValueError while building (a bad parameter) is printed with ``label``
-    and exits with status 2. ``close(node)`` destroys the node (default:
-    ``node.destroy_node()``).
+    and exits with status 2. ``node.destroy_node()`` ends whatever the node
+    started (its loop's node, helper processes, threads).
     """
     rclpy.init(args=args)
     node = None
@@ -263,5 +263,5 @@ def run_node(label: str, make_node, spin, close=None, args=None) -> None:
         raise SystemExit(2)
     finally:
         if node is not None:
-            (close or Node.destroy_node)(node)
+            node.destroy_node()
         rclpy.try_shutdown()

@@ -328,13 +328,14 @@ class SimNode(Node):
                 self.on_fault('spin', exc)
 
 
-def _close(node):
-    node.loop.destroy_node()
-    node.destroy_node()
+    def destroy_node(self) -> None:
+        """Also destroys the loop's node."""
+        self.loop.destroy_node()
+        super().destroy_node()
 
 
 def main(args=None):
-    run_node('sim', SimNode, SimNode.spin, _close, args)
+    run_node('sim', SimNode, SimNode.spin, args=args)
 
 
 if __name__ == '__main__':
