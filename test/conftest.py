@@ -107,6 +107,44 @@ def ros_env(ros_domain_id, tmp_path_factory) -> dict[str, str]:
     return env
 
 
+def _children() -> dict[int, str]:
+    """This process's live child processes: pid -> command line."""
+    found = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+            if int(fields[1]) == os.getpid() and fields[0] != 'Z':
+                cmd = (stat.parent / 'cmdline').read_bytes()
+                found[int(stat.parent.name)] = cmd.replace(b'\0', b' ').decode(
+                    errors='replace').strip()
+        except (OSError, IndexError, ValueError):
+            continue            # gone meanwhile
+    return found
+
+
+@pytest.fixture(autouse=True)
+def no_process_left_behind():
+    """A test must not leave a process of its own running: a node's helper
+    left alive stays on the graph, a reader every later test's messages
+    are sent to. (Torn down after ``launch``, which stops what it started.)"""
+    import time
+    before = set(_children())
+    yield
+    deadline = time.monotonic() + 5.0
+    while True:
+        left = {pid: cmd for pid, cmd in _children().items()
+                if pid not in before and 'multiprocessing' not in cmd}
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    for pid in left:
+        try:
+            os.kill(pid, 9)
+        except OSError:
+            pass
+    assert not left, f'processes left running by this test: {left}'
+
+
 @pytest.fixture
 def launch(ros_env, tmp_path) -> Launcher:
     """Start processes in ``ros_env``; all are stopped (SIGINT, then SIGKILL) at teardown."""
