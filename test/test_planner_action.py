@@ -302,10 +302,12 @@ def test_plan_client_ctrl_c_cancels_the_goal(launch):
 
 def test_balanced_goal_reports_and_cancels_its_refinement(launch,
                                                            action_probe):
-    """Goal level 4: feedback from the refinement (its iterations), and a
-    cancel during the refinement answers CANCELED."""
+    """Goal level 4 with the search's warm start first: feedback from the
+    search, then from the refinement (its iterations), and a cancel during
+    the refinement answers CANCELED."""
     from action_msgs.msg import GoalStatus
-    planner = start_planner(launch, *PA)
+    planner = start_planner(launch, *PA, '-p',
+                            'planner:refine.guesses:=[search, linear]')
     p = action_probe
     p.wait_for_server()
     F = p.Action.Feedback

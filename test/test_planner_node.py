@@ -141,7 +141,7 @@ def test_balanced_plan_over_dds(launch, tmp_path):
     ends upright at rest, with its hold; a request for level 4 whose budget
     is too short gets a clear answer and the node serves the next one."""
     planner = start_planner(launch, *FAST_ROBOT,
-                            '-p', 'refine.guesses:=[linear]')
+                            '-p', 'planner:refine.guesses:=[linear]')
     short = client(launch, '--seed', '1', '--goal-level', '4',
                    '--max-planning-time', '0.5', name='short')
     assert short.wait(timeout=300.0) == 1, short.describe()

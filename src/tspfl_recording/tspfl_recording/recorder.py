@@ -301,11 +301,15 @@ class RecorderNode(Node):
         self._record(channel, data, info)
         self._drain(channel)
 
-    def _drain(self, channel: _Channel) -> None:
+    def _drain(self, channel: _Channel) -> int:
+        """Up to DRAIN queued messages of ``channel`` into the bag; how many."""
+        taken = 0
         for data, info in take_queued(
                 lambda: channel.sub, True, self.DRAIN,
                 stop=lambda: channel.sub is None or bool(self.failed)):
             self._record(channel, data, info)
+            taken += 1
+        return taken
 
     def _record(self, channel: _Channel, data: bytes, info) -> None:
         if self.failed:
@@ -339,8 +343,9 @@ class RecorderNode(Node):
         # executor again once the publisher has gone quiet: the wait set
         # reports new data, not data still queued. Take it here too.
         for channel in list(self.channels.values()):
-            if channel.sub is not None:
-                self._drain(channel)
+            while channel.sub is not None and \
+                    self._drain(channel) == self.DRAIN:
+                pass
         if self.bag.checkpoint_due():
             try:
                 self._checkpoint()
