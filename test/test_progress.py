@@ -245,6 +245,12 @@ def test_describe_and_bar():
                                  constraint_violation=1e-3))
     assert 'iteration 3/300' in line and 'violation 1.0e-03' in line
     assert 'metric -' in describe(PlanProgress('search'))
+    assert 'plan of depth 7' in describe(PlanProgress('checks', depth=7))
+    # a refined plan that needed no search: no depth to name
+    assert describe(PlanProgress('checks', elapsed=1.0)) == \
+        'checks  the plan  1.0 s'
+    assert 'LQR along the plan  ' in describe(
+        PlanProgress('feedback_design'))
     # cut to the width on a terminal
     out = io.StringIO()
     ProgressDisplay(out, tty=True, width=30).update(PlanProgress('search'))

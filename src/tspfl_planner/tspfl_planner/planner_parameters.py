@@ -106,8 +106,8 @@ SEARCH = {   # name: (description, low, high, choices)
 }
 GOAL = {
     'level': ('goal level planned for by default: 1, 2, 3 or 4 (balanced: '
-              'the search, then trajectory optimization to the upright at '
-              'rest)', 1, 4, ()),
+              'trajectory optimization to the upright at rest from the '
+              'warm starts of refine.guesses)', 1, 4, ()),
     'theta_tolerance': ('rad, |theta_com - pi| accepted as upright (> 0)',
                         0.0, None, ()),
     'radius_fraction': ('of the straight chain r_com, least accepted r_com '

@@ -55,9 +55,12 @@ def describe(p: PlanProgress, *, with_bar: bool = False) -> str:
                   f'violation {_num(p.constraint_violation, ".1e")}',
                   f'cost {_num(p.cost, ".4g")}']
     elif p.phase == 'checks':
-        parts += [f'plan of depth {p.depth}', elapsed]
+        # (a refined plan that needed no search has no depth)
+        parts += [f'plan of depth {p.depth}' if p.depth else 'the plan',
+                  elapsed]
     else:
-        parts += [f'LQR along the plan of depth {p.depth}', elapsed]
+        parts += [f'LQR along the plan of depth {p.depth}' if p.depth
+                  else 'LQR along the plan', elapsed]
     return '  '.join(parts)
 
 
