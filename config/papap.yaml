@@ -25,7 +25,7 @@ planner:
     # (docs/planner.md). The straight-line guess first: the search's plans
     # wind their joints, and from them the unwound solve did not converge.
     refine.guesses: [linear, search]      # warm starts tried in order
-    refine.linear_duration: 12.0          # s, horizon of the straight-line guess (fewer IPOPT iterations than 8 s)
+    refine.linear_duration: 16.0          # s, horizon of the straight-line guess (from 12 s and 14 s the solve did not converge)
 
 sim:
   ros__parameters:
