@@ -1,4 +1,5 @@
-"""tspfl_ros's plain pieces: the parameter schema, stamps, throttled logs.
+"""tspfl_ros's plain pieces: the parameter schema, stamps, throttled logs,
+the callback guard.
 
 No node is started here: the schema's descriptors and checks are plain
 data; that rclpy itself then refuses a read-only or out-of-range
@@ -100,3 +101,29 @@ def test_a_throttled_log_says_once_per_period_how_many_it_swallowed():
     assert log('bad', 'a bad command')
     assert lines == ['a bad command', 'another kind',
                      'a bad command (5 more like it since the last report)']
+
+
+def test_a_guarded_callback_hands_its_error_to_the_fault_handler():
+    from std_srvs.srv import Trigger
+    from tspfl_ros.spinning import guard
+    faults = []
+
+    def on_state(msg):
+        raise RuntimeError(f'a bug with {msg}')
+
+    def on_start(request, response):
+        raise KeyError('x')
+
+    def fine(msg):
+        return msg * 2
+
+    assert guard(on_state, lambda *f: faults.append(f))('m') is None
+    (where, exc), = faults
+    assert where == 'on_state' and str(exc) == 'a bug with m'
+    # a service callback answers its response with the error
+    resp = guard(on_start, lambda *f: faults.append(f))(
+        Trigger.Request(), Trigger.Response(success=True))
+    assert not resp.success and resp.message == "internal error: KeyError: 'x'"
+    assert faults[-1][0] == 'on_start'
+    assert guard(fine, faults.append)(21) == 42 and len(faults) == 2
+    assert guard(fine, faults.append).__name__ == 'fine'

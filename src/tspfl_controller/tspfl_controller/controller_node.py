@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -39,12 +38,14 @@ from std_srvs.srv import Trigger
 from tspfl_msgs.msg import ControllerState, SwingUpPlan
 from tspfl_msgs.srv import PlanSwingUp
 
+from tspfl_controller.controller_messages import (ControllerStateWriter,
+                                                  JointStateOrder)
 from tspfl_controller.plan_relay import PARAM as RELAY_PARAM, PlanRelay
 from tspfl_ros import parameters
 from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
                                        joint_state_problem)
 from tspfl_ros.qos import LATCHED, RELIABLE
-from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
+from tspfl_ros.spinning import (guard, loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
 from tspfl_ros.stamps import ns_of, set_stamp
 from tspfl_ros.throttle import ThrottledLog
@@ -84,7 +85,6 @@ class ControllerNode(Node):
         self.act_names = [self.names[i] for i in A]
         m = self.robot.passive.size     # actuated joints last: a view
         self.act_slice = slice(m, None) if self.robot.passive_leading else A
-        self.index = self.index_names = None    # incoming order -> ours
         self.cmd_pub = self.create_publisher(JointState, 'effort_command',
                                              RELIABLE)
         self.state_pub = self.create_publisher(ControllerState,
@@ -115,8 +115,8 @@ class ControllerNode(Node):
         self.create_timer(0.05, self.guarded(self.on_watchdog),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.cmd_msg = JointState(name=self.act_names)
-        self.state_msg = ControllerState(joint_names=self.names)
-        self.state_plan = None              # plan whose names are in state_msg
+        self.state_order = JointStateOrder(self.names)
+        self.state_writer = ControllerStateWriter(self.names)
         self.target_msg = PointStamped()
         self.target_msg.header.frame_id = 'base_link'
         g = self.core.gains
@@ -126,24 +126,15 @@ class ControllerNode(Node):
 
     # -- every callback ---------------------------------------------------------
     def guarded(self, callback):
-        """``callback`` with any exception caught: the core goes to its
-        safe state and says so; the node keeps running."""
-        def call(*args):
-            try:
-                return callback(*args)
-            except Exception as exc:        # noqa: BLE001 (the point of it)
-                try:
-                    self.carry_out(self.core.fault(callback.__name__, exc))
-                except Exception as again:  # noqa: BLE001
-                    self.get_logger().error(f'fault handling failed: '
-                                            f'{again!r}')
-                if len(args) == 2 and hasattr(args[1], 'success'):
-                    args[1].success = False     # a service's response
-                    args[1].message = f'internal error: {exc!r}'
-                    return args[1]
-                return None
-        call.__name__ = callback.__name__
-        return call
+        """``callback`` with any exception a fault (:meth:`on_fault`); the
+        node keeps running."""
+        return guard(callback, self.on_fault)
+
+    def on_fault(self, where: str, exc: BaseException) -> None:
+        try:
+            self.carry_out(self.core.fault(where, exc))
+        except Exception as again:          # noqa: BLE001 (the node's net)
+            self.get_logger().error(f'fault handling failed: {again!r}')
 
     def carry_out(self, o) -> None:
         log = self.get_logger()
@@ -183,28 +174,12 @@ class ControllerNode(Node):
     def on_state_msg(self, msg: JointState) -> None:
         stamp = ns_of(msg.header.stamp)
         try:
-            q, dq = self.parse_state(msg)
+            q, dq = self.state_order.read(msg)
         except ValueError as exc:
             o = self.core.malformed_state(stamp, str(exc), time.monotonic())
         else:
             o = self.core.joint_state(stamp, q, dq, time.monotonic())
         self.carry_out(o)
-
-    def parse_state(self, msg: JointState):
-        """(q, dq) in our joint order, or raises ValueError saying why."""
-        names = msg.name
-        if names != self.index_names:
-            missing = [n for n in self.names if n not in names]
-            if missing:
-                raise ValueError(f'joint_states lacks joint(s) {missing}')
-            self.index = np.array([names.index(n) for n in self.names])
-            self.index_names = list(names)
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            raise ValueError(f'joint_states has {len(names)} names, '
-                             f'{len(msg.position)} positions and '
-                             f'{len(msg.velocity)} velocities')
-        return (np.asarray(msg.position, dtype=float)[self.index],
-                np.asarray(msg.velocity, dtype=float)[self.index])
 
     # -- plans ----------------------------------------------------------------
     def on_plan(self, raw: bytes) -> None:
@@ -295,45 +270,8 @@ class ControllerNode(Node):
             self.cmd_pub.publish(m)
 
     def publish_state(self, r) -> None:
-        s = self.state_msg              # built once: every field set here
-        set_stamp(s.header.stamp, r.stamp)
-        s.mode, s.status = r.mode, r.status
-        s.replan_count, s.replan_attempts = r.replans, r.attempts
-        s.replan_pending = r.pending
-        s.compute_time = r.compute
-        s.position, s.velocity = r.q.tolist(), r.dq.tolist()
-        s.effort = r.effort.tolist()
-        s.rank_threshold = float(self.core.gains.rank_threshold)
-        if r.plan is not self.state_plan:
-            self.state_plan = r.plan
-            s.task_coordinate_names = (list(r.plan.coordinate_names)
-                                       if r.plan is not None else [])
-            s.task_coordinate_units = (list(r.plan.coordinate_units)
-                                       if r.plan is not None else [])
-        t_ns = max(int(round(r.t_plan * 1e9)), 0) if r.plan is not None else 0
-        s.plan_time.sec, s.plan_time.nanosec = divmod(t_ns, 1_000_000_000)
-        out, ref, n = r.out, r.ref, self.robot.n
-        if out is not None and ref is not None:
-            s.y_desired = ref.y.tolist()
-            s.y_desired_dot = ref.dy.tolist()
-            s.y_desired_ddot = ref.ddy.tolist()
-            s.y, s.y_dot = out.y.tolist(), out.dy.tolist()
-            s.y_error = out.error.tolist()
-            s.y_dot_error = (ref.dy - out.dy).tolist()
-            s.v = out.v.tolist()
-            s.plan_feedback = out.plan_feedback
-            s.effort_requested = out.tau_unclipped.tolist()
-            s.saturated = out.saturated.tolist()
-            s.rank_margin = float(out.sigma_min)
-        else:
-            s.y_desired = s.y_desired_dot = s.y_desired_ddot = []
-            s.y = s.y_dot = s.y_error = s.y_dot_error = s.v = []
-            s.plan_feedback = False
-            s.effort_requested = [0.0] * n
-            s.saturated = [False] * n
-            s.rank_margin = 0.0
-        self.state_pub.publish(s)
-
+        self.state_pub.publish(self.state_writer.fill(
+            r, self.core.gains.rank_threshold))
 
     def destroy_node(self) -> None:
         """Also ends the plan relay's process, the intake's worker and the

@@ -245,6 +245,28 @@ def spin_until_shutdown(spin, node) -> None:
             raise
 
 
+def guard(callback, on_fault):
+    """``callback`` with any unexpected error handed to ``on_fault(name,
+    exc)`` (the node's safe state and its report) instead of ending the
+    node. A service callback's response (the second argument, with
+    ``success`` and ``message``) is answered ``success = False`` and the
+    error."""
+    def guarded(*args):
+        try:
+            return callback(*args)
+        except Exception as exc:            # noqa: BLE001 (the node's net)
+            on_fault(callback.__name__, exc)
+            if len(args) == 2 and hasattr(args[1], 'success') \
+                    and hasattr(args[1], 'message'):
+                args[1].success = False
+                args[1].message = (f'internal error: {type(exc).__name__}: '
+                                   f'{exc}')
+                return args[1]
+            return None
+    guarded.__name__ = callback.__name__
+    return guarded
+
+
 def run_node(label: str, make_node, spin, args=None) -> None:
     """The main() of every tspfl node, in the Jazzy idiom: init, build the
     node, spin until Ctrl-C or shutdown, then destroy and shut down.

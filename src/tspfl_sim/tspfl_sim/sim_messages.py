@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from tspfl_msgs.msg import SimulatorStatus
@@ -75,3 +76,16 @@ def status_message(f, frame_id: str, names, torque_limits) -> SimulatorStatus:
     s.joint_names = list(names)
     s.torque_limits = list(torque_limits)
     return s
+
+
+def clipped_text(names, cmd) -> str:
+    """The warning for an effort command clipped to the torque limits."""
+    return 'clipped effort command to the torque limits: ' + ', '.join(
+        f'{names[j]} {cmd.requested[j]:.3f} -> {cmd.tau[j]:.3f} N m'
+        for j in np.nonzero(cmd.clipped)[0])
+
+
+def state_text(sim) -> str:
+    """The simulator's state in a log line or a service answer."""
+    return (f'q = {np.round(sim.q, 4).tolist()}, '
+            f'dq = {np.round(sim.dq, 4).tolist()} at t = {sim.time:.3f} s')

@@ -28,7 +28,6 @@ from __future__ import annotations
 import time
 import traceback
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -48,12 +47,13 @@ from tspfl_ros.joint_state_cdr import (JointStateReader, JointStateWriter,
                                        MalformedMessage, parse_joint_state)
 from tspfl_ros.parameters import declare, watch
 from tspfl_ros.robot_params import declare_robot
-from tspfl_ros.spinning import (loop_node, run_node, serialized_codecs,
+from tspfl_ros.spinning import (guard, loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
 from tspfl_ros.stamps import ns_of, set_stamp, stamp_of
 from tspfl_ros.throttle import ThrottledLog
 from tspfl_sim.sim_core import SimConfig, SimCore
-from tspfl_sim.sim_messages import Markers, status_message
+from tspfl_sim.sim_messages import (Markers, clipped_text, state_text,
+                                    status_message)
 from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
@@ -98,7 +98,8 @@ class SimNode(Node):
                        self.guard(self.on_command))
         self.create_subscription(PointStamped, 'task_target',
                                  self.guard(self.on_target), qos.RELIABLE)
-        self.create_service(ResetSimulation, '~/reset', self.on_reset)
+        self.create_service(ResetSimulation, '~/reset',
+                            self.guard(self.on_reset))
         steady = Clock(clock_type=STEADY)
         self.status_timer = self.create_timer(
             p['status_period'], self.guard(self.publish_status), clock=steady)
@@ -118,20 +119,15 @@ class SimNode(Node):
         self.description_pub.publish(String(data=to_urdf(self.robot.spec)))
         log.info(f'simulating {self.robot.pattern} ({p["mode"]}, physics step '
                  f'{p["physics_step"] * 1e3:g} ms, publish period '
-                 f'{p["publish_period"] * 1e3:g} ms) from q = '
-                 f'{np.round(self.sim.q, 4).tolist()}')
+                 f'{p["publish_period"] * 1e3:g} ms) from '
+                 f'{state_text(self.sim)}')
         self.publish_state()
 
     # -- faults and parameters ------------------------------------------------
     def guard(self, callback):
-        """``callback`` with any unexpected error caught: the safe state
-        (:meth:`SimCore.fault`), an error logged, the node running on."""
-        def guarded(*args):
-            try:
-                return callback(*args)
-            except Exception as exc:        # noqa: BLE001 (the node's net)
-                self.on_fault(callback.__name__, exc)
-        return guarded
+        """``callback`` with any unexpected error a fault (:meth:`on_fault`),
+        the node running on."""
+        return guard(callback, self.on_fault)
 
     def on_fault(self, where: str, exc: BaseException) -> None:
         self.core.fault()
@@ -231,11 +227,7 @@ class SimNode(Node):
             return
         cmd = d.command
         if cmd.any_clipped:
-            self.warn('clipped', 'clipped effort command to the torque '
-                      'limits: ' + ', '.join(
-                          f'{self.core.names[j]} {cmd.requested[j]:.3f} -> '
-                          f'{cmd.tau[j]:.3f} N m'
-                          for j in np.nonzero(cmd.clipped)[0]))
+            self.warn('clipped', clipped_text(self.core.names, cmd))
             if d.push_status:
                 self.publish_status()
         if d.diverged:
@@ -296,16 +288,9 @@ class SimNode(Node):
             resp.message = f'refused: {exc}'
             self.get_logger().warning(f'reset {resp.message}')
             return resp
-        except Exception as exc:            # noqa: BLE001 (the node's net)
-            self.on_fault('on_reset', exc)
-            resp.success = False
-            resp.message = f'internal error: {type(exc).__name__}: {exc}'
-            return resp
         resp.success = True
         resp.stamp = stamp_of(self.sim.time_ns)
-        resp.message = (f'reset to q = {np.round(self.sim.q, 4).tolist()}, '
-                        f'dq = {np.round(self.sim.dq, 4).tolist()} at t = '
-                        f'{self.sim.time:.3f} s')
+        resp.message = f'reset to {state_text(self.sim)}'
         self.get_logger().info(resp.message)
         self.publish_state()
         self.core.stepped(time.monotonic())
@@ -326,7 +311,6 @@ class SimNode(Node):
                 if not rclpy.ok(context=self.context):
                     raise
                 self.on_fault('spin', exc)
-
 
     def destroy_node(self) -> None:
         """Also destroys the loop's node."""
