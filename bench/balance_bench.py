@@ -9,9 +9,11 @@ while the controller keeps the nominal plan and gains (it is not told).
     python bench/balance_bench.py --robots PAAAA --seeds 1-10
     python bench/balance_bench.py --robots PA --seeds 1-3 --guesses linear
     python bench/balance_bench.py --robots PAPAA --seeds 1 --linear-duration 12
+    python bench/balance_bench.py --robots PAAAA --seeds 1 --max-joint-speed 8
 
 Prints one table of requests and one of robustness; the limit it is
 judged against is printed with it (median request time under 60 s).
+"speed" is the plan's fastest joint, max |q_i'| over the plan in rad/s.
 """
 
 from __future__ import annotations
@@ -87,6 +89,9 @@ def main(argv=None) -> int:
                          "refine.linear_duration of the robot's config)")
     ap.add_argument('--max-time', type=float, default=900.0,
                     help='s, budget of one request')
+    ap.add_argument('--max-joint-speed', type=float, default=0.0,
+                    help="rad/s, the refinement's bound on every |q_i'| "
+                         '(refine.max_joint_speed; default 0: none)')
     args = ap.parse_args(argv)
     verify = VerifyOptions()
     rows, robust = [], []
@@ -97,7 +102,8 @@ def main(argv=None) -> int:
         duration = (args.linear_duration or planner_params(pattern).get(
             'refine.linear_duration', RefineOptions().linear_duration))
         balance = BalanceOptions(refine=RefineOptions(
-            guesses=tuple(guesses), linear_duration=float(duration)))
+            guesses=tuple(guesses), linear_duration=float(duration),
+            max_joint_speed=args.max_joint_speed))
         robot = Robot.from_pattern(pattern)
         opts = search_options(pattern).with_overrides(max_time=args.max_time)
         z = np.zeros(robot.n)
@@ -111,6 +117,7 @@ def main(argv=None) -> int:
             plan = out.plan
             ref = plan.refinement if plan is not None else None
             q = plan.trajectory.q if plan is not None else np.zeros((1, 1))
+            dq = plan.trajectory.dq if plan is not None else np.zeros(1)
             row = dict(robot=pattern, seed=seed, ok=out.success, wall=wall,
                        level=out.level,
                        warm=ref.warm_start if ref else '-',
@@ -121,6 +128,7 @@ def main(argv=None) -> int:
                        refine_time=ref.time if ref else 0.0,
                        winding=float(np.max(np.abs(q[:, 1:])))
                        if q.shape[1] > 1 else 0.0,
+                       speed=float(np.max(np.abs(dq))),
                        com_turns=com_angle_range(robot, q) / (2 * math.pi)
                        if plan is not None else 0.0,
                        peak=float(np.max(out.closed_loop.max_torque))
@@ -149,12 +157,14 @@ def main(argv=None) -> int:
     print('\nRequests (goal level 4, one per seed)')
     print(f'{"robot":6s} {"seed":>4s} {"ok":>3s} {"time s":>7s} '
           f'{"warm":>6s} {"iter":>5s} {"refine s":>8s} {"wind rad":>8s} '
-          f'{"COM turns":>9s} {"peak Nm":>7s} {"plan s":>6s}  solves')
+          f'{"COM turns":>9s} {"peak Nm":>7s} {"speed":>6s} {"plan s":>6s}  '
+          f'solves')
     for r in rows:
         print(f'{r["robot"]:6s} {r["seed"]:4d} {"yes" if r["ok"] else "no":>3s}'
               f' {r["wall"]:7.1f} {r["warm"]:>6s} {r["iterations"]:5d} '
               f'{r["refine_time"]:8.1f} {r["winding"]:8.2f} '
-              f'{r["com_turns"]:9.2f} {r["peak"]:7.2f} {r["duration"]:6.2f}'
+              f'{r["com_turns"]:9.2f} {r["peak"]:7.2f} {r["speed"]:6.2f} '
+              f'{r["duration"]:6.2f}'
               f'  {r["solves"]}')
     for pattern in args.robots.split(','):
         mine = [r for r in rows if r['robot'] == pattern]
