@@ -13,6 +13,7 @@ from tspfl_controller.controller_core import (BALANCING, HOLDING, IDLE, SAFE,
                                               CoreSettings, PlanRefused)
 from tspfl_controller.supervision import ReplanSettings
 from tspfl_core.model import Robot
+from tspfl_core.tracked_plan import shifted_by_turns, whole_turns
 from tspfl_core.tracking import TrackingGains
 from tspfl_ros.messages import reference_from_msg
 
@@ -220,6 +221,55 @@ def test_replan_request_answer_failure_and_timeout(robot, tracked):
     assert not core.watchdog(now=8.0).logs
     o = core.watchdog(now=9.5)
     assert core.pending is None and 'no answer in time' in o.logs[0][1]
+
+
+def test_a_wound_state_replans_unwound_and_tracks_the_plan_moved_back(
+        robot, tracked, balanced):
+    """A re-plan from joints wound by whole turns asks from the state less
+    its turns (the planner refuses starts beyond 100 rad); the plan that
+    answers, made from that start, is tracked moved back by the turns: the
+    same commands as the plan from the unwound state, for both kinds of
+    feedback."""
+    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                            min_interval=0.0)
+    k = np.array([0, 3, -2, 17, 1])             # whole turns per joint
+    for plan in (tracked, balanced):
+        q, dq = start_q(plan)
+        wound = q + 2 * np.pi * k
+        core = core_for(robot, replan=replan)
+        core.joint_state(0, wound, dq, now=0.0)
+        # adopting a plan from the wound start: the first step re-plans
+        o = core.plan_received(core.prepare(shifted_by_turns(
+            plan, 2 * np.pi * k)), 'test')
+        r = o.replan
+        assert r is not None and np.all(np.abs(r.q) <= np.pi + 1e-9)
+        np.testing.assert_allclose(r.q + r.turns, wound, atol=1e-12)
+        np.testing.assert_allclose(r.turns, 2 * np.pi * (
+            k + np.round(q / (2 * np.pi))), atol=1e-12)
+        # the answer starts where the request did
+        answer = shifted_by_turns(plan, r.turns - 2 * np.pi * k)
+        np.testing.assert_allclose(answer.trajectory.q[0], r.q, atol=1e-9)
+        active = core.prepare_replan(r.token, answer)
+        np.testing.assert_allclose(active.traj.q[0], wound, atol=1e-9)
+        core.replan_done(r.token, now=1.0, active=active)
+        got = core.joint_state(2 * MS, wound, dq, now=1.0).command[1]
+        plain = core_for(robot)
+        plain.joint_state(0, q, dq, now=0.0)
+        plain.plan_received(plain.prepare(plan), 'test')
+        want = plain.joint_state(2 * MS, q, dq, now=1.0).command[1]
+        np.testing.assert_allclose(got, want, atol=1e-9)
+        assert np.any(want != 0)
+
+
+def test_shifting_by_no_turns_is_the_plan_itself(tracked, balanced):
+    for plan in (tracked, balanced):
+        assert shifted_by_turns(plan, np.zeros(5)) is plan
+    moved = shifted_by_turns(balanced, np.full(5, 2 * np.pi))
+    np.testing.assert_allclose(moved.hold.position - balanced.hold.position,
+                               2 * np.pi)
+    assert moved.trajectory.y is balanced.trajectory.y
+    assert whole_turns([3.0, 3.3, -9.5]).tolist() == pytest.approx(
+        [0.0, 2 * np.pi, -4 * np.pi])
 
 
 def test_replan_without_a_planner_is_said_once(robot, tracked):

@@ -278,6 +278,20 @@ def _recorder(launch, bag, *params, cwd_env=None):
     return rec
 
 
+def _publish_once_matched(launch, rec, tmp_path, *args):
+    """joint_state_pub.py with ``args``, let go once the recorder has said
+    it matched the publisher's /joint_states (a volatile reader misses what
+    is published before its side of the match, which the writer cannot
+    see), so that the recorder gets the publisher's first message."""
+    go = tmp_path / 'go'
+    pub = launch.script(HELPERS / 'joint_state_pub.py', *args, '--go-file', go)
+    pub.wait_for_output(r'^MATCHED', timeout=60.0)
+    rec.wait_for_output(r'tspfl_record: matched /joint_states: 1 publisher',
+                        timeout=60.0)
+    go.touch()
+    return pub
+
+
 def _urdf(tmp_path):
     from tspfl_core.model import make_spec, to_urdf
     path = tmp_path / 'paaaa.urdf'
@@ -303,8 +317,8 @@ def _wait_checkpoint(rec, at_least, timeout=60.0):
 def test_1khz_no_drops_and_sigterm_finishes(launch, tmp_path):
     bag = tmp_path / 'js1k'
     rec = _recorder(launch, bag)
-    pub = launch.script(HELPERS / 'joint_state_pub.py', '--count', '3000', '--rate', '1000',
-                        '--urdf', _urdf(tmp_path), '--hold')
+    pub = _publish_once_matched(launch, rec, tmp_path, '--count', '3000', '--rate', '1000',
+                                '--urdf', _urdf(tmp_path), '--hold')
     pub.wait_for_output(r'^PUBLISHED 3000', timeout=120.0)
     _wait_checkpoint(rec, 3000)
     rec.send_signal(signal.SIGTERM)
@@ -340,9 +354,8 @@ def test_1khz_no_drops_and_sigterm_finishes(launch, tmp_path):
 def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
     bag = tmp_path / 'killed'
     rec = _recorder(launch, bag)
-    pub = launch.script(HELPERS / 'joint_state_pub.py', '--count', '20000', '--rate', '1000',
-                        '--urdf', _urdf(tmp_path))
-    pub.wait_for_output(r'^MATCHED', timeout=60.0)
+    pub = _publish_once_matched(launch, rec, tmp_path, '--count', '20000', '--rate', '1000',
+                                '--urdf', _urdf(tmp_path))
     checkpoint, on_disk = _wait_checkpoint(rec, 1500)
     rec.send_signal(signal.SIGKILL)
     rec.wait(timeout=10.0)
@@ -352,10 +365,8 @@ def test_sigkill_leaves_a_bag_rosbags_and_the_review_read(launch, tmp_path):
     assert on_disk <= n < 20000
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for _, m in decoded['/joint_states']]
-    # an unbroken run of the publisher's messages (the first few may go by
-    # while the recorder's side of the match settles: at most 50 ms)
-    assert stamps[0] <= 50_000_000
-    assert stamps == [stamps[0] + k * 1_000_000 for k in range(n)]
+    # the publisher's messages from its first on, none missing or altered
+    assert stamps == [k * 1_000_000 for k in range(n)]
     info, counts = metadata_counts(bag)
     assert info['custom_data'] == {'tspfl.recorder': 'recording'}
     assert on_disk <= counts['/joint_states'] <= n

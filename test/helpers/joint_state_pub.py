@@ -2,9 +2,13 @@
 
     python joint_state_pub.py [--topic /joint_states] [--rate 1000] [--count 3000]
                               [--joints 5] [--wait-subscribers 1] [--hold]
+                              [--go-file PATH]
 
 Waits (at most --wait-timeout s) until --wait-subscribers subscriptions are
-matched and 0.3 s more (the readers' side of the match), prints 'MATCHED', then publishes --count messages paced by the wall
+matched and prints 'MATCHED'. The writer cannot see the readers' side of
+the match, and a volatile reader misses what is published before it: with
+--go-file it then waits (as long again at most) until PATH exists, which
+the test creates once the reader has said it matched. Then it publishes --count messages paced by the wall
 clock at --rate Hz (absolute deadlines, so a late message does not shift the
 rest), message k stamped k / rate s with positions k * 1e-3 rad, waits until
 every matched reader acknowledged them all, and prints 'PUBLISHED <count>
@@ -17,6 +21,7 @@ with --urdf FILE.
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import _common  # noqa: F401  (sys.path)
 import rclpy
@@ -38,6 +43,7 @@ def main():
     ap.add_argument('--wait-timeout', type=float, default=30.0)
     ap.add_argument('--hold', action='store_true')
     ap.add_argument('--urdf', default='')
+    ap.add_argument('--go-file', default='')
     args = ap.parse_args()
     rclpy.init()
     node = Node('tspfl_test_joint_state_pub')
@@ -61,12 +67,15 @@ def main():
                 print(f'TIMEOUT waiting for {args.wait_subscribers} subscribers', flush=True)
                 return 3
             time.sleep(0.01)
-        # The writer has matched the readers; a reader may not yet have
-        # matched this writer back, and a volatile reader that matches
-        # after a message was written can miss it. The writer cannot see
-        # the other side's match, so it gives discovery a moment to settle.
-        time.sleep(0.3)
         print('MATCHED', flush=True)
+        if args.go_file:
+            go = Path(args.go_file)
+            deadline = time.monotonic() + args.wait_timeout
+            while not go.exists():
+                if time.monotonic() > deadline:
+                    print(f'TIMEOUT waiting for {go}', flush=True)
+                    return 3
+                time.sleep(0.01)
         msg = JointState()
         msg.name = [f'joint{i + 1}' for i in range(args.joints)]
         period = 1.0 / args.rate

@@ -55,7 +55,8 @@ from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
 from tspfl_core.balance import (BALANCING as PHASE_BALANCING, LEFT_REGION,
                                 TRACKING as PHASE_TRACKING, PlanLaws)
 from tspfl_core.task_space import PointPolar, make_task_space
-from tspfl_core.tracked_plan import FEEDBACK_JOINT_TORQUE
+from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, shifted_by_turns,
+                                     whole_turns)
 from tspfl_core.tracking import TrackingGains
 
 #: tspfl_msgs/ControllerState.MODE_* (test_controller_core.py compares them)
@@ -107,9 +108,13 @@ class StateReport:
 
 @dataclass
 class ReplanRequest:
+    """A re-plan to ask for: from ``q`` (the state less its whole ``turns``
+    per joint, so each angle is in [-pi, pi]: the planner's arithmetic is
+    on unwound angles, and it refuses starts beyond 100 rad), ``dq``."""
     token: int
     q: np.ndarray
     dq: np.ndarray
+    turns: np.ndarray
     seed: int
     goal_level: int
     max_planning_time: float
@@ -612,18 +617,27 @@ class ControllerCore:
         tracked = self.plan.tracked
         s = self.settings
         self._token += 1
+        turns = whole_turns(q)
         self._o.replan = ReplanRequest(
-            token=self._token, q=q.copy(), dq=dq.copy(),
+            token=self._token, q=q - turns, dq=dq.copy(), turns=turns,
             seed=int(tracked.seed + 1000 * self.monitor.attempts),
             goal_level=int(s.goal_level or tracked.goal_level),
             max_planning_time=float(s.max_planning_time), reason=reason)
         self.pending = dict(token=self._token, stamp=stamp, wall=None,
-                            reason=reason)
+                            reason=reason, turns=turns)
         if s.hold_simulation:
             self.held = self.latest
         self._log('info', f're-planning (attempt {self.monitor.attempts} of '
                           f'{self.replan_settings.max_attempts}) at t = '
                           f'{stamp * 1e-9:.3f} s: {reason}')
+
+    def prepare_replan(self, token: int, tracked) -> ActivePlan:
+        """:meth:`prepare` for the answer to re-plan ``token``: the plan,
+        made from the request's start, moved back by the whole turns taken
+        off it (:func:`shifted_by_turns`). Safe off the control loop."""
+        p = self.pending
+        turns = p['turns'] if p is not None and p['token'] == token else 0.0
+        return self.prepare(shifted_by_turns(tracked, turns))
 
     def replan_sent(self, token: int, now: float) -> None:
         """The node sent request ``token`` at wall time ``now``."""

@@ -247,8 +247,8 @@ class ControllerNode(Node):
             failure = resp.message
         elif resp is not None:
             try:
-                active = self.core.prepare(reference_from_msg(self.robot,
-                                                              resp.plan))
+                active = self.core.prepare_replan(
+                    token, reference_from_msg(self.robot, resp.plan))
             except (PlanError, PlanRefused, ValueError) as exc:
                 failure = f'its plan was refused: {exc}'
         self.carry_out(self.core.replan_done(token, time.monotonic(), active,

@@ -8,7 +8,7 @@ tspfl_msgs/SwingUpPlan.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Tuple
 
 import numpy as np
@@ -50,3 +50,24 @@ class TrackedPlan:
     @property
     def duration(self) -> float:
         return self.trajectory.duration
+
+
+def whole_turns(q) -> np.ndarray:
+    """2 pi k per joint, k the whole turns of ``q`` (rad): ``q - turns`` is
+    in [-pi, pi]. A revolute chain's dynamics, its task spaces and the
+    goal levels are the same at q and q - turns."""
+    return 2 * np.pi * np.round(np.asarray(q, dtype=float) / (2 * np.pi))
+
+
+def shifted_by_turns(plan: TrackedPlan, turns) -> TrackedPlan:
+    """``plan`` with its joint angles (the trajectory's q and the hold's
+    position) moved by ``turns`` (rad, whole turns per joint): a plan made
+    from q0 - turns, tracked from q0. The task-space reference stays: its
+    angle coordinates are compared with their errors wrapped."""
+    turns = np.asarray(turns, dtype=float)
+    if not np.any(turns):
+        return plan
+    traj = replace(plan.trajectory, q=plan.trajectory.q + turns)
+    hold = (replace(plan.hold, position=plan.hold.position + turns)
+            if plan.hold is not None else None)
+    return replace(plan, trajectory=traj, hold=hold)

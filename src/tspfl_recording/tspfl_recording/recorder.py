@@ -22,6 +22,11 @@ with :class:`tspfl_recording.bag_writer.BagWriter` as ``DIR/metadata.yaml`` +
   moment of CPU starvation does not drop messages; the QoS written to the
   bag is what the publishers offered (discovered when a topic's first
   message arrives).
+- Matches: ``tspfl_record: matched <topic>: <n> publisher(s)`` on stdout
+  when a topic has more matched publishers than the recorder last said
+  (looked at every ``discovery_period``): from then on their messages are
+  recorded (a volatile reader misses what was published before its side
+  of the match).
 - Drops: every message carries its publisher's sequence number; for a topic
   with one publisher the recorder counts the gaps (messages that publisher
   sent after the recorder matched it and the recorder never got) and
@@ -80,6 +85,10 @@ _IGNORED = ('/rosout', '/parameter_events')
 
 #: printed (with the topic) when a topic's first message is in the bag
 FIRST_MESSAGE = 'tspfl_record: first message on'
+#: printed (with the topic and the count) when more publishers of a topic
+#: have matched the recorder's subscription than it last said: what they
+#: publish from then on is recorded
+MATCHED = 'tspfl_record: matched'
 
 
 def default_output(suffix: str = '') -> Path:
@@ -144,6 +153,7 @@ class _Channel:
         self.seq = _Sequence()
         self.received = 0
         self.publishers = 1        # matched publishers, looked up now and then
+        self.said_matched = 0      # the count of the last MATCHED line
         self.type_checked = False  # a type mismatch was reported
 
 
@@ -247,6 +257,10 @@ class RecorderNode(Node):
             return
         for channel in self.channels.values():
             channel.publishers = channel.sub.get_publisher_count()
+            if channel.publishers > channel.said_matched:
+                print(f'{MATCHED} {channel.name}: {channel.publishers} '
+                      f'publisher(s)', flush=True)
+            channel.said_matched = channel.publishers
         missing = [n for n, t in self.wanted.items()
                    if n not in self.channels]
         silent = [c for c in self.channels.values()
