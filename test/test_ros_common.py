@@ -7,9 +7,7 @@ data; that rclpy itself then refuses a read-only or out-of-range
 test_controller_node.py).
 """
 
-import json
 import math
-import os
 
 import pytest
 from builtin_interfaces.msg import Time
@@ -131,17 +129,9 @@ def test_a_guarded_callback_hands_its_error_to_the_fault_handler():
     assert guard(fine, faults.append).__name__ == 'fine'
 
 
-def test_the_allocator_settings_are_applied_except_what_the_environment_sets():
-    import subprocess
-    import sys
-    from tspfl_ros.allocator import SETTINGS
-    code = ('import os, json; from tspfl_ros.allocator import '
-            'limit_heap_growth; print(json.dumps(limit_heap_growth()))')
-    env = {k: v for k, v in os.environ.items() if not k.startswith('MALLOC_')}
-    run = subprocess.run([sys.executable, '-c', code], env=env, text=True,
-                         capture_output=True, check=True)
-    assert json.loads(run.stdout) == {v: x for v, _, x in SETTINGS}
-    env['MALLOC_ARENA_MAX'] = '4'
-    run = subprocess.run([sys.executable, '-c', code], env=env, text=True,
-                         capture_output=True, check=True)
-    assert json.loads(run.stdout) == {'MALLOC_MMAP_THRESHOLD_': 128 * 1024}
+def test_the_allocator_settings_go_where_the_environment_has_none():
+    from tspfl_ros.allocator import SETTINGS, environment
+    assert environment({'PATH': '/bin'}) == {'PATH': '/bin', **SETTINGS}
+    mine = environment({'MALLOC_ARENA_MAX': '4'})
+    assert mine['MALLOC_ARENA_MAX'] == '4'
+    assert mine['MALLOC_MMAP_THRESHOLD_'] == SETTINGS['MALLOC_MMAP_THRESHOLD_']

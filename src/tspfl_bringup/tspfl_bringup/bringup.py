@@ -36,7 +36,6 @@ import yaml
 from tspfl_bringup import recording      # the bag of every run
 from tspfl_bringup.processes import (Child, StopSignals, Stopped,
                                      find_executable, stop_all)
-from tspfl_ros.allocator import limit_heap_growth
 
 NODES = (('sim', 'tspfl_sim', 'sim_node'),
          ('planner', 'tspfl_planner', 'planner_node'),
@@ -123,7 +122,6 @@ def parse_args(argv):
 def main(argv=None) -> int:
     # A stop signal from here on is recorded, never raised: every wait
     # below looks at it, and the clean-up runs whatever the moment.
-    limit_heap_growth()
     with StopSignals() as stop:
         return _main(argv, stop)
 

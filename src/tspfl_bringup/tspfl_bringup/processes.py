@@ -27,6 +27,8 @@ import time
 from pathlib import Path
 from typing import List, Optional, Sequence
 
+from tspfl_ros import allocator
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -108,7 +110,8 @@ def find_executable(package: str, name: str) -> str:
 
 class Child:
     """One process in its own session; output to ``log_path`` (None:
-    inherit ours)."""
+    inherit ours); its environment ``env`` (None: ours) with the
+    allocator settings of :mod:`tspfl_ros.allocator` where it has none."""
 
     def __init__(self, name: str, argv: Sequence[str],
                  log_path: Optional[Path] = None, env=None):
@@ -119,7 +122,8 @@ class Child:
         try:
             self.popen = subprocess.Popen(
                 self.argv, stdin=subprocess.DEVNULL, stdout=self._log,
-                stderr=subprocess.STDOUT if self._log else None, env=env,
+                stderr=subprocess.STDOUT if self._log else None,
+                env=allocator.environment(os.environ if env is None else env),
                 start_new_session=True, preexec_fn=_die_with_parent)
         except BaseException:
             self.close()

@@ -39,10 +39,8 @@ def main(argv=None) -> None:
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from tspfl_msgs.msg import SwingUpPlan
-    from tspfl_ros.allocator import limit_heap_growth
     from tspfl_ros.qos import LATCHED
 
-    limit_heap_growth()
     args = sys.argv[1:] if argv is None else argv
     name, topic = (args + ['controller_plan_relay', '/plan'][len(args):])[:2]
     rclpy.init(args=[])

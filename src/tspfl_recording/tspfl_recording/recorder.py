@@ -65,7 +65,6 @@ from tspfl_recording import bag_format as bf
 from tspfl_recording.bag_writer import BagWriteError, BagWriter
 from tspfl_recording.recorder_parameters import PARAMS
 from tspfl_ros import qos
-from tspfl_ros.allocator import limit_heap_growth
 from tspfl_ros.parameters import declare
 from tspfl_ros.spinning import spin_until_shutdown
 
@@ -438,7 +437,6 @@ def main(argv=None) -> int:
     # Past a file size limit, write() should fail (EFBIG, handled like a
     # full disk) rather than SIGXFSZ killing the process with the bag open.
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    limit_heap_growth()
     args_ros = rclpy.utilities.remove_ros_args(argv)
     cli = parse_cli(args_ros[1:])
     rclpy.init(args=argv)

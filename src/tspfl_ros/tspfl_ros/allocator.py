@@ -1,46 +1,31 @@
-"""glibc's allocator set up so that a long-running node's memory stays flat.
+"""glibc's allocator settings under which a long-running node's memory
+stays flat, for the environment of the processes that run the nodes.
 
 Every plan a node receives, builds or records is a few megabytes of
 buffers of its own size, allocated and freed by several threads (the
-executor's, numba's, the controller's plan intake). With glibc's
-defaults each thread gets an arena of its own (up to 8 per core) and the
-threshold above which a buffer is mapped (and unmapped when freed) rises
-with every large buffer freed, so plan-sized buffers come from the arenas'
-heaps and leave them fragmented: a planner answering about 20 re-plans a
-minute grew by about 1 MB/min. With at most two arenas and a fixed
-mapping threshold of 128 KiB the same run stays flat
-(``bench/soak_bench.py``, docs/faults.md).
-
-Each setting is left to the environment where the environment names it
-(``MALLOC_ARENA_MAX``, ``MALLOC_MMAP_THRESHOLD_``: glibc reads them at
-start-up). Other C libraries are left alone.
+executor's, numba's, the controller's plan intake). Under glibc's
+defaults each thread may get an arena of its own and the threshold above
+which a buffer is mapped (and unmapped when freed) rises with every large
+buffer freed, so plan-sized buffers come from the arenas' heaps and leave
+them fragmented: in a 14-minute soak answering about 20 re-plans a
+minute the planner grew by 1.1 to 1.6 MB/min and the controller by 0.7 to
+1.0. Started with at most two arenas and a fixed mapping threshold of
+128 KiB the same run stayed flat (``bench/soak_bench.py``; figures in
+docs/benchmarks.md). glibc reads the settings from the environment at
+start-up; set later from inside the process (``mallopt``) they did not
+help, so they are given to the processes' environment: ``tspfl_bringup``
+starts its children with them.
 """
 
 from __future__ import annotations
 
-import ctypes
-import os
+from typing import Mapping
 
-#: mallopt's parameters (malloc.h)
-M_MMAP_THRESHOLD = -3
-M_ARENA_MAX = -8
-
-#: (environment variable, mallopt parameter, value)
-SETTINGS = (('MALLOC_ARENA_MAX', M_ARENA_MAX, 2),
-            ('MALLOC_MMAP_THRESHOLD_', M_MMAP_THRESHOLD, 128 * 1024))
+#: variable -> value (glibc's names; a value the environment already has
+#: is kept)
+SETTINGS = {'MALLOC_ARENA_MAX': '2', 'MALLOC_MMAP_THRESHOLD_': '131072'}
 
 
-def limit_heap_growth(environ=os.environ) -> dict:
-    """Applies :data:`SETTINGS` through glibc's ``mallopt``, except those
-    ``environ`` sets; returns {variable: value} of what it applied (empty
-    where the C library has no ``mallopt``)."""
-    try:
-        mallopt = ctypes.CDLL(None).mallopt     # the process's own libc
-    except (OSError, AttributeError):
-        return {}
-    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
-    applied = {}
-    for variable, parameter, value in SETTINGS:
-        if variable not in environ and mallopt(parameter, value) == 1:
-            applied[variable] = value
-    return applied
+def environment(base: Mapping[str, str]) -> dict:
+    """``base`` with :data:`SETTINGS` added where it does not set them."""
+    return {**SETTINGS, **base}

@@ -41,8 +41,6 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.task import Task
 
-from tspfl_ros.allocator import limit_heap_growth
-
 
 def loop_node(name: str, context=None) -> Node:
     """A node for the loop callback only: no parameter services, no rosout,
@@ -275,10 +273,8 @@ def run_node(label: str, make_node, spin, args=None) -> None:
 
     A ValueError while building (a bad parameter) is printed with ``label``
     and exits with status 2. ``node.destroy_node()`` ends whatever the node
-    started (its loop's node, helper processes, threads). The allocator
-    is set up first (:func:`tspfl_ros.allocator.limit_heap_growth`).
+    started (its loop's node, helper processes, threads).
     """
-    limit_heap_growth()
     rclpy.init(args=args)
     node = None
     try:
