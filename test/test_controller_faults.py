@@ -266,7 +266,10 @@ def test_a_destroyed_controller_leaves_no_helper_process():
         assert proc is not None and proc.poll() is None
         node.destroy_node()
         assert proc.wait(timeout=10.0) is not None
-        time.sleep(0.5)             # (the relay's thread must not start another)
-        assert node.relay.proc is proc
+        # the thread that would start the relay again has ended, without
+        # starting another
+        node.relay._thread.join(timeout=10.0)
+        assert not node.relay._thread.is_alive()
+        assert node.relay.proc is proc and node.relay.starts == 1
     finally:
         rclpy.try_shutdown()
