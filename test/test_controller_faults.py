@@ -190,9 +190,7 @@ def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
     seconds). Sim time, not wall time: a simulator that falls behind the
     wall clock slows sim time down instead of skipping it. (0.25 s rather
     than a period: on a loaded machine scheduling alone can hold a process
-    for a tenth of a second; and at most twice the longest gap of as many
-    commands without plans in the same run, whichever is more: what the
-    machine's load costs the loop without any plan.)"""
+    for a tenth of a second.)"""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from tspfl_msgs.msg import ControllerState
@@ -218,18 +216,11 @@ def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
                        'commands after the plan')
         pub.stop()
     stamps = np.array([ns(c.header.stamp) for c in commands.since(first)])
-    # the peer: as many commands again with no plan arriving, the same run
-    last = commands.received
-    probe.wait_for(lambda: commands.received > last + len(stamps), 120,
-                   'commands without plans')
-    quiet = np.diff([ns(c.header.stamp) for c in commands.since(last)])
     assert commands.received == len(commands)       # none dropped here
     gaps = np.diff(stamps)
-    limit = max(250_000_000, 2 * int(quiet.max()))
-    assert gaps.min() > 0 and gaps.max() <= limit, (
+    assert gaps.min() > 0 and gaps.max() <= 250_000_000, (
         f'the longest stretch of sim time without an answer: '
-        f'{gaps.max() * 1e-9:.3f} s (without plans: '
-        f'{quiet.max() * 1e-9:.3f} s)')
+        f'{gaps.max() * 1e-9:.3f} s')
     assert ctl.is_running()
 
 
