@@ -14,7 +14,11 @@ percentiles of the gaps between consecutive commands from the publication
 of a plan until 1 s after the controller logged its adoption (and, as the
 baseline, in the 2 s before the first plan). Gaps include this process's
 own scheduling: on an idle machine the baseline's median is the 2 ms
-period.
+period. The last two columns are the simulator's own view, from
+/sim/status (every 0.1 s): the oldest its held command got in sim time
+(``command_age_max``) and the periods it integrated with zero torque
+because the command was older than the 0.1 s timeout
+(``command_timeouts``).
 
 First command: the simulator in lockstep (holding its t = 0 state) and a
 plan on /plan (transient local), then the controller started ``--starts``
@@ -40,6 +44,9 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+#: s of wall time between the simulator's /sim/status (its oldest command
+#: is the largest since the previous one)
+STATUS_PERIOD = 0.1
 CONFIG = REPO / 'config' / 'paaaa.yaml'
 VENV = REPO / '.venv'
 sys.path.insert(0, str(REPO / 'test'))
@@ -113,13 +120,19 @@ def bench_gaps(args, env, tmp):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
-    from tspfl_msgs.msg import SwingUpPlan
+    from tspfl_msgs.msg import SimulatorStatus
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     n = Node('adoption_bench', context=ctx)
     arrivals = []
+    statuses = []                   # (arrival, command_age_max, timeouts)
+    n.create_subscription(
+        SimulatorStatus, '/sim/status',
+        lambda m: statuses.append((time.monotonic(), m.command_age_max,
+                                   m.command_timeouts)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     n.create_subscription(JointState, '/effort_command',
                           lambda m: arrivals.append(time.monotonic()),
                           QoSProfile(depth=1000,
@@ -133,7 +146,8 @@ def bench_gaps(args, env, tmp):
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.005)
 
-    procs = [Proc(node('tspfl_sim', 'sim_node', 'sim', 'mode:=realtime'),
+    procs = [Proc(node('tspfl_sim', 'sim_node', 'sim', 'mode:=realtime',
+                       f'status_period:={STATUS_PERIOD}'),
                   tmp / 'sim.log', env),
              Proc(node('tspfl_controller', 'controller_node', 'controller',
                        'replan.enabled:=false'), tmp / 'controller.log', env)]
@@ -164,9 +178,9 @@ def bench_gaps(args, env, tmp):
         t0 = time.monotonic()
         spin(2.0)
         rows.append(('none (baseline)', [b - a for a, b in zip(
-            arrivals, arrivals[1:]) if a >= t0]))
+            arrivals, arrivals[1:]) if a >= t0], [(t0, time.monotonic())]))
         for i, k in enumerate(args.points):
-            gaps = []
+            gaps, windows = [], []
             for r, raw in enumerate(plans[k]):
                 seed = 1000 + 100 * i + r
                 start = time.monotonic()
@@ -180,9 +194,10 @@ def bench_gaps(args, env, tmp):
                 spin(1.0)
                 gaps += [b - a for a, b in zip(arrivals, arrivals[1:])
                          if a >= start]
+                windows.append((start, time.monotonic()))
                 publishers.pop().stop()
-            rows.append((f'{k} points x {args.repeat}', gaps))
-        timeouts = procs[0].text().count('no effort command for')
+            rows.append((f'{k} points x {args.repeat}', gaps, windows))
+        spin(3 * STATUS_PERIOD)     # the statuses that cover the last one
     finally:
         for p in procs + publishers:
             p.stop()
@@ -190,11 +205,18 @@ def bench_gaps(args, env, tmp):
         n.destroy_node()
         rclpy.try_shutdown(context=ctx)
     print('\ncommand gaps (ms) while plans arrive (realtime, 2 ms period)\n')
-    print('| plans | p50 | p90 | p99 | max | gaps |')
-    print('|---|---|---|---|---|---|')
-    for what, gaps in rows:
-        print(f'| {what} | {percentiles(gaps)} |')
-    print(f"\nthe simulator's command timeouts: {timeouts}")
+    print('| plans | p50 | p90 | p99 | max | gaps | sim: oldest command (ms) '
+          '| sim: zero-torque periods |')
+    print('|---|---|---|---|---|---|---|---|')
+    for what, gaps, windows in rows:
+        # the statuses published in each window (each covers the
+        # STATUS_PERIOD before it)
+        seen = [s for s in statuses for a, b in windows
+                if a < s[0] <= b + 1.5 * STATUS_PERIOD]
+        age = max((s[1] for s in seen), default=float('nan')) * 1e3
+        zero = sum(max(0, s[2] - prev[2]) for prev, s
+                   in zip(statuses, statuses[1:]) if s in seen)
+        print(f'| {what} | {percentiles(gaps)} | {age:.1f} | {zero} |')
 
 
 def bench_first_command(args, env, tmp):

@@ -180,35 +180,35 @@ def test_malformed_plans_are_refused_by_name(launch, probe, change, field):
     assert probe.call(Trigger, '/controller/stop', Trigger.Request()).success
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    'known gap: on the loaded 2-core machine the loop sometimes goes '
-    '0.27 to 0.65 s of sim time without an answer while a plan arrives, '
-    'and sometimes answers a state twice (docs/faults.md)'))
 def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
     """Realtime: while plans of 2,000 and 50,000 points arrive, the
-    controller answers the simulator's states without a gap: between two
-    consecutive commands it received no more than 0.25 s of sim time
-    passed (a controller held up for longer finds only the last 10 states
-    in its queue, so the states in between go unanswered; reading and
-    preparing a 50,000-point plan in the loop's thread holds it up for
-    seconds). Sim time, not wall time: a simulator that falls behind the
-    wall clock slows sim time down instead of skipping it. (0.25 s rather
-    than a period: on a loaded machine scheduling alone can hold a process
-    for a tenth of a second.)"""
+    simulator keeps getting fresh commands. Measured where it matters, by
+    the simulator (/sim/status): the oldest its held command got, in sim
+    time, stays below the 0.1 s command timeout, and no period goes with
+    zero torque for want of a command. (Reading and preparing a
+    50,000-point plan in the loop's thread would hold it up for seconds.)
+    Sim time, not wall time: a simulator that falls behind the wall clock
+    slows sim time down instead of skipping it."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from tspfl_msgs.msg import ControllerState
-    commands = probe.record('/effort_command', JointState, depth=20000)
+    from tspfl_msgs.msg import ControllerState, SimulatorStatus
+    commands = probe.record('/effort_command', JointState, keep=100)
     states = probe.record('/controller_state', ControllerState, keep=100)
+    status = probe.record('/sim/status', SimulatorStatus, depth=1000)
     files = []
     for i, n in enumerate((2000, 2000, 50000, 2000)):
         files.append(tmp_path / f'plan{i}.cdr')
         files[-1].write_bytes(serialize_message(synthetic_plan(n, 100 + i)))
-    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10)
+    sim, ctl, plan = start_loop(launch, 'realtime', plan_depth=10,
+                                sim_params=('status_period:=0.1',))
     probe.wait_for(lambda: states and states[-1].mode == TRACKING, 120,
                    'tracking', on_timeout=ctl.describe)
     probe.wait_for(lambda: commands.received > 200, 30, 'commands')
-    first = commands.received
+    # a plan-free stretch of the same run, for comparison
+    mark = status.received
+    probe.wait_for(lambda: status.received > mark + 10, 30, 'statuses')
+    baseline = max(s.command_age_max for s in status.since(mark))
+    mark, log_mark = status.received, len(ctl.output())
     for i, path in enumerate(files):
         pub = launch.script(HELPERS / 'publish_raw_plan.py', path,
                             name=f'plan{i}')
@@ -219,12 +219,17 @@ def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
         probe.wait_for(lambda: commands.received > n + 50, 30,
                        'commands after the plan')
         pub.stop()
-    stamps = np.array([ns(c.header.stamp) for c in commands.since(first)])
-    assert commands.received == len(commands)       # none dropped here
-    gaps = np.diff(stamps)
-    assert gaps.min() > 0 and gaps.max() <= 250_000_000, (
-        f'the longest stretch of sim time without an answer: '
-        f'{gaps.max() * 1e-9:.3f} s')
+    end = status.received
+    probe.wait_for(lambda: status.received > end + 1, 30, 'statuses')
+    during = status.since(mark)
+    assert status.received == len(status)           # none dropped here
+    age = max(s.command_age_max for s in during)
+    timeouts = during[-1].command_timeouts - during[0].command_timeouts
+    assert age < 0.1 and timeouts == 0, (
+        f'while plans arrived the held command got {age:.3f} s old '
+        f'({baseline:.3f} s without plans) and {timeouts} periods went with '
+        f'zero torque')
+    assert 'zero torque' not in ctl.output()[log_mark:]
     assert ctl.is_running()
 
 

@@ -176,9 +176,16 @@ def test_realtime_holds_the_command_then_zero_torque_after_the_timeout(robot):
     t = core.on_tick(7 * 0.002 + 1e-6)
     assert t.timed_out and core.sim.tau.tolist() == [0.0] * 5
     assert not core.on_tick(8 * 0.002 + 1e-6).timed_out   # said once
+    # /sim/status: the command was 14 ms old when the 8th period began, and
+    # two periods went with zero torque
+    s = core.status(0.017)
+    assert s.command_age_max == pytest.approx(0.014) and s.command_timeouts == 2
     assert core.on_command(ACT, [0.1] * 3, 0, 0.017).resumed
     core.on_tick(9 * 0.002 + 1e-6)
     assert core.sim.tau.tolist() == [0.0, 0.1, 0.0, 0.1, 0.1]
+    # the age is the largest since the previous status; timeouts add up
+    s = core.status(0.019)
+    assert s.command_age_max == 0.0 and s.command_timeouts == 2
 
 
 def test_a_real_time_factor_change_paces_from_then_on(robot):
@@ -239,6 +246,7 @@ def test_status_figures(robot):
     assert s.effort_requested == [0.0, 0.5, 0.0, 0.0, 0.0]
     assert s.effort == s.effort_requested and s.clipped == [False] * 5
     assert s.publish_period == pytest.approx(0.002)
+    assert s.command_age_max == 0.0 and s.command_timeouts == 0  # lockstep
     # since the previous status only
     assert core.status(101.5).real_time_factor == 0.0
     assert core.status(101.5).step_compute_time == 0.0

@@ -36,3 +36,5 @@ float64[] effort                    # [N m] the torque being applied per joint (
 bool[] clipped                      # [-] per joint: the last accepted command was clipped there
 float64[] torque_limits             # [N m] per joint, 0 on passive joints
 uint64 resets                       # [1] resets done through the reset service
+float64 command_age_max             # [s] realtime: the oldest the applied command was (sim time since it arrived) over the periods integrated since the previous status; a controller that answers every state keeps it at one publish_period or less (0 in lockstep and before the first command)
+uint64 command_timeouts             # [1] realtime: publish periods integrated with zero torque because the held command was older than realtime.command_timeout

@@ -146,6 +146,8 @@ class StatusFigures:
     clipped: List[bool]
     resets: int
     faults: int
+    command_age_max: float
+    command_timeouts: int
 
 
 class SimCore:
@@ -188,6 +190,8 @@ class SimCore:
         self.rt_anchor = (now, self.sim.time_ns)
         self.rt_command_ns: Optional[int] = None
         self.said_timeout = False
+        self.age_max_ns = 0                 # since the previous status
+        self.timeouts = 0
 
     # -- parameters at run time ---------------------------------------------
     def set_parameter(self, name: str, value, now: float) -> Optional[str]:
@@ -337,11 +341,17 @@ class SimCore:
         zeros = np.zeros(self.robot.n)
         for _ in range(periods):
             cmd = self.last_command
-            fresh = (cmd is not None and self.rt_command_ns is not None
-                     and self.sim.time_ns - self.rt_command_ns <= timeout_ns)
-            if cmd is not None and not fresh and not self.said_timeout:
-                self.said_timeout = True
-                t.timed_out = True
+            age = (self.sim.time_ns - self.rt_command_ns
+                   if cmd is not None and self.rt_command_ns is not None
+                   else None)
+            fresh = age is not None and age <= timeout_ns
+            if age is not None:
+                self.age_max_ns = max(self.age_max_ns, age)
+            if cmd is not None and not fresh:
+                self.timeouts += 1
+                if not self.said_timeout:
+                    self.said_timeout = True
+                    t.timed_out = True
             t.diverged = self._advance(cmd.tau if fresh else zeros)
             if t.diverged:
                 return t
@@ -383,6 +393,7 @@ class SimCore:
             else 0.0
         periods, step_s, cycle_s = self.timing
         self.timing = [0, 0.0, 0.0]
+        age_max, self.age_max_ns = self.age_max_ns * 1e-9, 0
         self.status_wall = (now, sim.time_ns)
         self.last_status_push = now
         cmd = self.last_command
@@ -403,7 +414,9 @@ class SimCore:
             effort_requested=cmd.requested.tolist() if cmd else [0.0] * n,
             effort=sim.tau.tolist(),
             clipped=cmd.clipped.tolist() if cmd else [False] * n,
-            resets=self.resets, faults=self.faults)
+            resets=self.resets, faults=self.faults,
+            command_age_max=age_max,
+            command_timeouts=self.timeouts)
 
     # -- reset ----------------------------------------------------------------
     def reset(self, q, dq, now: float) -> None:

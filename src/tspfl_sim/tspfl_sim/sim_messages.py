@@ -17,7 +17,8 @@ STATUS_FIELDS = ('steps', 'physics_step', 'publish_period',
                  'step_compute_time', 'cycle_compute_time',
                  'commands_accepted', 'commands_stale', 'commands_refused',
                  'commands_clipped', 'last_refusal', 'effort_requested',
-                 'effort', 'clipped', 'resets')
+                 'effort', 'clipped', 'resets', 'command_age_max',
+                 'command_timeouts')
 
 
 class Markers:
