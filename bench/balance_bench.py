@@ -92,6 +92,9 @@ def main(argv=None) -> int:
     ap.add_argument('--max-joint-speed', type=float, default=0.0,
                     help="rad/s, the refinement's bound on every |q_i'| "
                          '(refine.max_joint_speed; default 0: none)')
+    ap.add_argument('--coarse-substeps', type=int, default=0,
+                    help='RK4 steps per interval of the first solve '
+                         '(refine.coarse_substeps; default: its default)')
     args = ap.parse_args(argv)
     verify = VerifyOptions()
     rows, robust = [], []
@@ -103,7 +106,9 @@ def main(argv=None) -> int:
             'refine.linear_duration', RefineOptions().linear_duration))
         balance = BalanceOptions(refine=RefineOptions(
             guesses=tuple(guesses), linear_duration=float(duration),
-            max_joint_speed=args.max_joint_speed))
+            max_joint_speed=args.max_joint_speed,
+            coarse_substeps=(args.coarse_substeps
+                             or RefineOptions().coarse_substeps)))
         robot = Robot.from_pattern(pattern)
         opts = search_options(pattern).with_overrides(max_time=args.max_time)
         z = np.zeros(robot.n)
