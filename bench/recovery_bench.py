@@ -95,8 +95,13 @@ def main(argv=None) -> int:
                 raise RuntimeError(f'timed out waiting for {what}')
         return time.monotonic()
 
-    def after(kind, t0, test=lambda x: True):
-        return [x for x in seen[kind] if x[0] > t0 and test(x)]
+    def after(kind, t0, what, test=lambda x: True):
+        """Seconds from ``t0`` to the first ``kind`` arrival since then
+        that passes ``test`` (waited for)."""
+        def found():
+            return [x for x in seen[kind] if x[0] > t0 and test(x)]
+        wait(found, what)
+        return found()[0][0] - t0
 
     rng = np.random.default_rng(args.seed)
     tmp = Path(tempfile.mkdtemp(prefix='tspfl_recovery_'))
@@ -139,29 +144,23 @@ def main(argv=None) -> int:
         sim = start(sim_argv, 'sim0')
         ctl = start(ctl_argv, 'controller0')
         start([sys.executable, '-c', PUBLISH, str(plan_file)], 'plan')
-        wait(lambda: after('status', 0, lambda x: x[1] > 0), 'torque')
+        after('status', 0, 'torque', lambda x: x[1] > 0)
+        safe = ControllerState.MODE_SAFE_ZERO
         for r in range(args.repeat):
             t = kill(ctl)
-            wait(lambda: after('status', t, lambda x: x[1] == 0), 'zero')
-            rows[keys[0]].append(after('status', t,
-                                       lambda x: x[1] == 0)[0][0] - t)
+            rows[keys[0]].append(after('status', t, 'zero torque',
+                                       lambda x: x[1] == 0))
             ctl = start(ctl_argv, f'controller{r + 1}')
-            wait(lambda: after('command', ctl.t0), 'a command')
-            rows[keys[1]].append(after('command', ctl.t0)[0][0] - ctl.t0)
+            rows[keys[1]].append(after('command', ctl.t0, 'a command'))
             t = kill(sim)
-            wait(lambda: after('mode', t, lambda x: x[1] ==
-                               ControllerState.MODE_SAFE_ZERO), 'safe')
-            rows[keys[2]].append(after('mode', t, lambda x: x[1] ==
-                                       ControllerState.MODE_SAFE_ZERO)[0][0]
-                                 - t)
+            rows[keys[2]].append(after('mode', t, 'the controller safe',
+                                       lambda x: x[1] == safe))
             sim = start(sim_argv, f'sim{r + 1}')
             # the new time line: stamps smaller than the last one answered
             last = seen['command'][-1][1]
-            wait(lambda: after('command', sim.t0, lambda x: x[1] < last),
-                 'a command for the new simulator')
             rows[keys[3]].append(after('command', sim.t0,
-                                       lambda x: x[1] < last)[0][0]
-                                 - sim.t0)
+                                       'a command for the new simulator',
+                                       lambda x: x[1] < last))
             bag = tmp / f'bag{r}'
             rec = start([str(Path(sys.executable).parent / 'tspfl_record'),
                          '-o', str(bag)], f'recorder{r}')

@@ -228,7 +228,8 @@ def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
     during = status.since(mark)
     assert status.received == len(status)           # none dropped here
     age = max(s.command_age_max for s in during)
-    timeouts = during[-1].command_timeouts - during[0].command_timeouts
+    # counted from the last status before the first plan
+    timeouts = during[-1].command_timeouts - status[mark - 1].command_timeouts
     assert age < 0.1 and timeouts == 0, (
         f'while plans arrived the held command got {age:.3f} s old '
         f'({baseline:.3f} s without plans) and {timeouts} periods went with '

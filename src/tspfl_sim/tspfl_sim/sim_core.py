@@ -341,17 +341,17 @@ class SimCore:
         zeros = np.zeros(self.robot.n)
         for _ in range(periods):
             cmd = self.last_command
-            age = (self.sim.time_ns - self.rt_command_ns
-                   if cmd is not None and self.rt_command_ns is not None
-                   else None)
+            # (a command and its arrival are set and dropped together)
+            age = (None if cmd is None
+                   else self.sim.time_ns - self.rt_command_ns)
             fresh = age is not None and age <= timeout_ns
             if age is not None:
                 self.age_max_ns = max(self.age_max_ns, age)
-            if cmd is not None and not fresh:
-                self.timeouts += 1
-                if not self.said_timeout:
-                    self.said_timeout = True
-                    t.timed_out = True
+                if not fresh:
+                    self.timeouts += 1
+                    if not self.said_timeout:
+                        self.said_timeout = True
+                        t.timed_out = True
             t.diverged = self._advance(cmd.tau if fresh else zeros)
             if t.diverged:
                 return t
