@@ -180,10 +180,6 @@ def test_malformed_plans_are_refused_by_name(launch, probe, change, field):
     assert probe.call(Trigger, '/controller/stop', Trigger.Request()).success
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    'known gap: in 6 of 15 runs of this file the simulator went 0.33 s '
-    "without a command while a plan's publisher joined the graph, the "
-    "controller's publish of a command blocked (docs/faults.md)"))
 def test_plans_arriving_do_not_stall_the_loop(launch, probe, tmp_path):
     """Realtime: while plans of 2,000 and 50,000 points arrive, the
     simulator keeps getting fresh commands. Measured where it matters, by

@@ -2,7 +2,9 @@
 tracks a plan from /plan, goes to zero torque on stale joint states and
 resumes, and a lockstep run is the same trajectory twice."""
 
+import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -220,3 +222,49 @@ def test_zero_torque_on_non_finite_or_malformed_state_then_resume(launch, probe)
     assert out.count('zero torque: non-finite joint state') == 2, out  # once per episode
     assert 'recovered from "malformed joint state"' in out, out
     assert ctl.is_running()
+
+
+def _sockets_and_shm(pid):
+    """(local addresses of the process's UDP and TCP sockets, as
+    /proc/net lists them; whether it maps a Fast DDS shared-memory file)."""
+    inodes = set()
+    for fd in os.listdir(f'/proc/{pid}/fd'):
+        try:
+            target = os.readlink(f'/proc/{pid}/fd/{fd}')
+        except OSError:
+            continue
+        if target.startswith('socket:['):
+            inodes.add(target[len('socket:['):-1])
+    local = []
+    for table in ('udp', 'udp6', 'tcp', 'tcp6'):
+        for line in Path(f'/proc/net/{table}').read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[9] in inodes:
+                local.append(fields[1])
+    maps = Path(f'/proc/{pid}/maps').read_text()
+    return local, '/dev/shm/fastrtps_' in maps
+
+
+def test_the_controller_sends_over_udp_on_the_loopback_alone(launch, probe):
+    """Localhost discovery (this run's) kept, shared memory off
+    (tspfl_ros.transport): every socket of the controller is bound to
+    127.0.0.1 and it maps no Fast DDS segment, yet it is on the graph. Its
+    plan relay, which moves large plans, keeps the user's transports
+    (shared memory)."""
+    from std_srvs.srv import Trigger
+    ctl = launch.command(node_argv('tspfl_controller', 'controller_node',
+                                   'controller'), name='controller')
+    ctl.wait_for_output(r'DDS transport: UDPv4 alone on 127\.0\.0\.1', 60)
+    # on the graph both ways: a service answers
+    assert probe.call(Trigger, '/controller/stop', Trigger.Request()).success
+    local, shm = _sockets_and_shm(ctl.pid)
+    assert local and all(a.startswith('0100007F:') for a in local), local
+    assert not shm
+    def relay():
+        kids = [int(k) for task in Path(f'/proc/{ctl.pid}/task').iterdir()
+                for k in (task / 'children').read_text().split()]
+        return kids[0] if kids else None
+    probe.wait_for(lambda: relay() is not None, 30, 'the plan relay')
+    pid = relay()
+    probe.wait_for(lambda: _sockets_and_shm(pid)[1], 30,
+                   "the relay's shared memory", on_timeout=ctl.describe)

@@ -27,7 +27,9 @@ SAFE_ZERO (``ControllerCore.fault``) and the node keeps running.
 
 from __future__ import annotations
 
+import os
 import time
+from functools import partial
 
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -49,6 +51,7 @@ from tspfl_ros.spinning import (guard, loop_node, run_node, serialized_codecs,
                                 spin_loop_and_rest, subscribe_loop)
 from tspfl_ros.stamps import ns_of, set_stamp
 from tspfl_ros.throttle import ThrottledLog
+from tspfl_ros.transport import restored, udp_only
 
 # (the laws, the plan conversions and the robot model load in __init__,
 # once the plan relay is on its way: their imports take most of a start)
@@ -56,15 +59,21 @@ from tspfl_ros.throttle import ThrottledLog
 
 class ControllerNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, *, transport=({}, ''), **kwargs):
+        """``transport``: what ``tspfl_ros.transport.udp_only`` returned
+        (the plan relay gets the environment from before it)."""
         super().__init__('controller', **kwargs)
         relay = parameters.declare(self, [RELAY_PARAM])[RELAY_PARAM.name]
         log = self.get_logger()
+        saved, said = transport
+        if said:
+            log.info(said)
         self.relay = None
         if relay:                   # /plan taken in a helper process
             self.relay = PlanRelay(f'{self.get_name()}_plan_relay',
                                    self.resolve_topic_name('plan'),
-                                   log.warning)
+                                   log.warning,
+                                   env=restored(os.environ, saved))
         from tspfl_controller.controller_core import ControllerCore
         from tspfl_controller.controller_parameters import (
             PARAMETERS, core_settings, replan_settings, tracking_gains)
@@ -285,7 +294,13 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    run_node('controller', ControllerNode,
+    # before rclpy.init: the participant's transport (tspfl_ros.transport)
+    try:
+        transport = udp_only()
+    except ValueError as exc:
+        print(f'controller: {exc}', flush=True)
+        raise SystemExit(2)
+    run_node('controller', partial(ControllerNode, transport=transport),
              lambda node: spin_loop_and_rest(node.loop, node), args=args)
 
 

@@ -20,7 +20,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional
 
 from tspfl_ros.parameters import Param
 
@@ -87,8 +87,10 @@ class PlanRelay:
     ``log(text)``, if it ends while the controller runs."""
 
     def __init__(self, node_name: str, topic: str,
-                 log: Callable[[str], None]):
+                 log: Callable[[str], None],
+                 env: Optional[Dict[str, str]] = None):
         self.log = log
+        self.env = env                  # the helper's (None: this one's)
         self.intake = None
         self._early = []
         self._lock = threading.Lock()
@@ -109,7 +111,7 @@ class PlanRelay:
         while not self._closed:
             self.starts += 1
             self.proc = subprocess.Popen(self.argv, stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE)
+                                         stdout=subprocess.PIPE, env=self.env)
             while not self._closed:
                 head = self._read(8)
                 if head is None:
