@@ -99,3 +99,10 @@ def test_the_profile_is_written_once_per_content(tmp_path):
     c = transport.write_profile('<b/>', tmp_path)
     assert a == b != c and a.read_text() == '<a/>'
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted({a.name, c.name})
+
+
+def test_by_default_the_profile_goes_to_this_users_folder(monkeypatch, tmp_path):
+    monkeypatch.setattr(transport.tempfile, 'gettempdir', lambda: str(tmp_path))
+    path = transport.write_profile('<c/>')
+    assert path.parent == tmp_path / f'tspfl-{transport.os.getuid()}'
+    assert (path.parent.stat().st_mode & 0o777) == 0o700

@@ -99,8 +99,12 @@ def static_peer_addresses(text: str) -> Tuple[str, ...]:
 
 
 def write_profile(text: str, folder: Optional[Path] = None) -> Path:
-    """``text`` in a file named by its hash (written once, atomically)."""
-    folder = Path(folder or tempfile.gettempdir())
+    """``text`` in a file named by its hash (written once, atomically), in
+    ``folder`` (default: this user's folder in the temporary directory)."""
+    if folder is None:
+        folder = Path(tempfile.gettempdir()) / f'tspfl-{os.getuid()}'
+        folder.mkdir(mode=0o700, exist_ok=True)
+    folder = Path(folder)
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     path = folder / f'tspfl-fastdds-udp-{digest}.xml'
     if not path.exists() or path.read_text() != text:
