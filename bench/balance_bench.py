@@ -10,6 +10,7 @@ while the controller keeps the nominal plan and gains (it is not told).
     python bench/balance_bench.py --robots PA --seeds 1-3 --guesses linear
     python bench/balance_bench.py --robots PAPAA --seeds 1 --linear-duration 12
     python bench/balance_bench.py --robots PAAAA --seeds 1 --max-joint-speed 8
+    python bench/balance_bench.py --robots PAAAA --seeds 1 --multiplier-step primal
 
 Prints one table of requests and one of robustness; the limit it is
 judged against is printed with it (median request time under 60 s).
@@ -34,6 +35,7 @@ from tspfl_planner.balanced import BalanceOptions, check_balanced
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
+from tspfl_planner.shooting import ShootingOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT_MEDIAN = 60.0     # s, the target for a whole PAAAA request
@@ -91,6 +93,9 @@ def main(argv=None) -> int:
     ap.add_argument('--max-joint-speed', type=float, default=0.0,
                     help="rad/s, the refinement's bound on every |q_i'| "
                          '(refine.max_joint_speed; default 0: none)')
+    ap.add_argument('--multiplier-step', default='',
+                    help="IPOPT's alpha_for_y (refine.multiplier_step; "
+                         "default: the robot's config, else its default)")
     ap.add_argument('--coarse-substeps', type=int, default=0,
                     help='RK4 steps per interval of the first solve '
                          '(refine.coarse_substeps; default: its default)')
@@ -103,7 +108,10 @@ def main(argv=None) -> int:
                                                ['search', 'linear']))
         duration = (args.linear_duration or planner_params(pattern).get(
             'refine.linear_duration', RefineOptions().linear_duration))
+        step = (args.multiplier_step or planner_params(pattern).get(
+            'refine.multiplier_step', ShootingOptions().multiplier_step))
         balance = BalanceOptions(refine=RefineOptions(
+            shooting=ShootingOptions(multiplier_step=step),
             guesses=tuple(guesses), linear_duration=float(duration),
             max_joint_speed=args.max_joint_speed,
             coarse_substeps=(args.coarse_substeps

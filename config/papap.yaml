@@ -26,6 +26,7 @@ planner:
     # wind their joints, and from them the unwound solve did not converge.
     refine.guesses: [linear, search]      # warm starts tried in order
     refine.linear_duration: 16.0          # s, horizon of the straight-line guess (from 12 s and 14 s the solve did not converge)
+    refine.multiplier_step: primal        # IPOPT's own multiplier step: with 'min-dual-infeas' PAPAP did not converge in 600 iterations
 
 sim:
   ros__parameters:

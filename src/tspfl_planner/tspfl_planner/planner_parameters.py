@@ -31,7 +31,7 @@ from tspfl_planner.feedback import FeedbackOptions
 from tspfl_planner.planning import VerifyOptions
 from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
-from tspfl_planner.shooting import ShootingOptions
+from tspfl_planner.shooting import MULTIPLIER_STEPS, ShootingOptions
 from tspfl_ros.parameters import Param
 
 #: Defaults of this node (the tuned settings); config/<robot>.yaml overrides.
@@ -167,6 +167,10 @@ REFINE = {
     'tolerance': "IPOPT's convergence tolerance",
     'max_iterations': 'IPOPT iterations per solve',
     'threads': "threads evaluating the intervals' derivatives",
+    'multiplier_step': ("IPOPT's alpha_for_y, the step of the constraints' "
+                        "multipliers ('min-dual-infeas': fewest iterations "
+                        "on most robots; 'primal': IPOPT's default)",
+                        None, None, MULTIPLIER_STEPS),
     'feasible_tolerance': 'rad and rad/s: a solve stops at the first '
                           'iterate whose knot defects are all below this '
                           '(0 = run IPOPT to its own optimality test)',

@@ -51,6 +51,10 @@ from tspfl_core.model import Robot
 
 #: bumped when the generated functions change meaning
 _FORMAT = 1
+#: IPOPT's values of alpha_for_y
+MULTIPLIER_STEPS = ('min-dual-infeas', 'primal', 'bound-mult', 'min', 'max',
+                    'full', 'safer-min-dual-infeas', 'primal-and-full',
+                    'dual-and-full', 'acceptor')
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,12 @@ class ShootingOptions:
     #: IPOPT's bound_push and bound_frac: how far the start is moved into
     #: the bounds (small from a start that already satisfies them)
     bound_push: float = 1e-2
+    #: IPOPT's alpha_for_y, the step taken in the constraints'
+    #: multipliers: 'min-dual-infeas' (the step that most reduces the dual
+    #: infeasibility) halves the iterations on PAAAA, PAPAA, AAAAA and the
+    #: Acrobot against IPOPT's own 'primal' (the primal step), which
+    #: PAPAP needs (docs/benchmarks.md)
+    multiplier_step: str = 'min-dual-infeas'
 
     def validate(self) -> 'ShootingOptions':
         if not (math.isfinite(self.interval) and self.interval > 0):
@@ -98,6 +108,10 @@ class ShootingOptions:
         if self.mu_strategy not in ('monotone', 'adaptive'):
             raise ValueError(f"refine.mu_strategy: 'monotone' or 'adaptive', "
                              f"got {self.mu_strategy!r}")
+        if self.multiplier_step not in MULTIPLIER_STEPS:
+            raise ValueError(f'refine.multiplier_step: one of '
+                             f'{", ".join(MULTIPLIER_STEPS)}, got '
+                             f'{self.multiplier_step!r}')
         if not (isinstance(self.threads, int) and 1 <= self.threads <= 64):
             raise ValueError(f'refine.threads: must be an integer in 1..64, '
                              f'got {self.threads!r}')
@@ -383,6 +397,7 @@ def solve(fns: IntervalFunctions, x0, x_end, guess_x, guess_u, *,
         'ipopt.acceptable_constr_viol_tol': 1e-8,
         'ipopt.max_iter': options.max_iterations,
         'ipopt.mu_strategy': options.mu_strategy,
+        'ipopt.alpha_for_y': options.multiplier_step,
         'ipopt.mu_init': options.mu_init,
         'ipopt.bound_push': options.bound_push,
         'ipopt.bound_frac': min(options.bound_push, 0.5),
