@@ -143,7 +143,7 @@ def test_balanced_plan_over_dds(launch, tmp_path):
     planner = start_planner(launch, *FAST_ROBOT,
                             '-p', 'planner:refine.guesses:=[linear]')
     short = client(launch, '--seed', '1', '--goal-level', '4',
-                   '--max-planning-time', '0.5', name='short')
+                   '--max-planning-time', '0.1', name='short')
     assert short.wait(timeout=300.0) == 1, short.describe()
     assert re.search(r'ERROR_(TIMEOUT|NO_PLAN)', short.output())
     assert 'refinement failed' in short.output(), short.output()
