@@ -24,6 +24,7 @@ import math
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,11 +32,10 @@ import yaml
 
 from tspfl_core.goals import GoalSpec, LEVEL_BALANCED, com_angle_range
 from tspfl_core.model import Robot
-from tspfl_planner.balanced import BalanceOptions, check_balanced
+from tspfl_planner.balanced import check_balanced
+from tspfl_planner.planner_parameters import default_values, node_options
 from tspfl_planner.planning import VerifyOptions, plan_swing_up
-from tspfl_planner.refine import RefineOptions
 from tspfl_planner.search import SearchOptions
-from tspfl_planner.shooting import ShootingOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT_MEDIAN = 60.0     # s, the target for a whole PAAAA request
@@ -103,19 +103,18 @@ def main(argv=None) -> int:
     verify = VerifyOptions()
     rows, robust = [], []
     for pattern in args.robots.split(','):
-        guesses = (args.guesses.split(',') if args.guesses else
-                   planner_params(pattern).get('refine.guesses',
-                                               ['search', 'linear']))
-        duration = (args.linear_duration or planner_params(pattern).get(
-            'refine.linear_duration', RefineOptions().linear_duration))
-        step = (args.multiplier_step or planner_params(pattern).get(
-            'refine.multiplier_step', ShootingOptions().multiplier_step))
-        balance = BalanceOptions(refine=RefineOptions(
-            shooting=ShootingOptions(multiplier_step=step),
-            guesses=tuple(guesses), linear_duration=float(duration),
+        # the planner node's own options from the config, then the flags
+        base = node_options({**default_values(),
+                             **planner_params(pattern)}).balance
+        r = base.refine
+        balance = replace(base, refine=replace(
+            r, shooting=replace(r.shooting, multiplier_step=(
+                args.multiplier_step or r.shooting.multiplier_step)),
+            guesses=(tuple(args.guesses.split(',')) if args.guesses
+                     else r.guesses),
+            linear_duration=args.linear_duration or r.linear_duration,
             max_joint_speed=args.max_joint_speed,
-            coarse_substeps=(args.coarse_substeps
-                             or RefineOptions().coarse_substeps)))
+            coarse_substeps=args.coarse_substeps or r.coarse_substeps))
         robot = Robot.from_pattern(pattern)
         opts = search_options(pattern).with_overrides(max_time=args.max_time)
         z = np.zeros(robot.n)

@@ -95,7 +95,10 @@ def test_a_bad_switch_is_refused_by_name(tmp_path):
 
 def test_the_profile_is_written_once_per_content(tmp_path):
     a = transport.write_profile('<a/>', tmp_path)
+    first = a.stat()
     b = transport.write_profile('<a/>', tmp_path)
+    # the same content: the file is left as it was, not written again
+    assert (b.stat().st_ino, b.stat().st_mtime_ns) == (first.st_ino, first.st_mtime_ns)
     c = transport.write_profile('<b/>', tmp_path)
     assert a == b != c and a.read_text() == '<a/>'
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted({a.name, c.name})

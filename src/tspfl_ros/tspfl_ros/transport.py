@@ -121,11 +121,11 @@ def udp_only(environ: MutableMapping[str, str] = os.environ,
     """Set ``environ`` as the module docstring says. Returns (the previous
     value of every variable it set, None where unset; a sentence saying
     what it did, for the log)."""
-    if environ.get(SWITCH, 'udp') == 'default':
+    switch = environ.get(SWITCH, 'udp')
+    if switch == 'default':
         return {}, f'DDS transport: the middleware\'s ({SWITCH}=default)'
-    if environ.get(SWITCH, 'udp') != 'udp':
-        raise ValueError(f"{SWITCH}: 'udp' or 'default', got "
-                         f"{environ[SWITCH]!r}")
+    if switch != 'udp':
+        raise ValueError(f"{SWITCH}: 'udp' or 'default', got {switch!r}")
     rmw = environ.get('RMW_IMPLEMENTATION', '') or FAST_DDS[0]
     if rmw not in FAST_DDS:
         return {}, f'DDS transport: {rmw}\'s own'
