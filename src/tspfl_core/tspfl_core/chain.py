@@ -98,29 +98,12 @@ def absolute_into(q, dq, sn, cs, om):
         om[i] = rate
 
 
-@numba.njit(cache=True, nogil=True)
-def accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
-    """q'' of one state into ``out`` (closed form above, Cholesky solve);
-    sn, cs, rhs (n,) and L (n, n) are scratch."""
-    # ``out`` holds the squared absolute rates until the solution is written
-    n = q.shape[0]
-    absolute_into(q, dq, sn, cs, out)
-    for i in range(n):
-        out[i] = out[i] * out[i]
-    for i in range(n):
-        r = tau[i] - ggamma[i] * sn[i]
-        if i + 1 < n:
-            r -= tau[i + 1]
-        si = sn[i]
-        ci = cs[i]
-        for j in range(n):
-            if j != i:
-                r -= beta[i, j] * (si * cs[j] - ci * sn[j]) * out[j]
-        rhs[i] = r
-        for j in range(i):   # M_theta is symmetric: its lower triangle
-            L[i, j] = beta[i, j] * (ci * cs[j] + si * sn[j])
-        L[i, i] = beta[i, i] + inertia[i]
-    # Cholesky factorization in place (lower triangle) and solve
+@numba.njit(cache=True, nogil=True, inline='always')
+def cholesky_solve_into(L, rhs):
+    """Solve A x = rhs in place (x into ``rhs``) for a symmetric positive
+    definite A (n, n) given by its lower triangle in ``L``, which is
+    overwritten with A's Cholesky factor."""
+    n = rhs.shape[0]
     for j in range(n):
         s = L[j, j]
         for k in range(j):
@@ -143,6 +126,31 @@ def accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
         for k in range(i + 1, n):
             t -= L[k, i] * rhs[k]
         rhs[i] = t / L[i, i]
+
+
+@numba.njit(cache=True, nogil=True)
+def accel(q, dq, tau, inertia, beta, ggamma, out, sn, cs, L, rhs):
+    """q'' of one state into ``out`` (closed form above, Cholesky solve);
+    sn, cs, rhs (n,) and L (n, n) are scratch."""
+    # ``out`` holds the squared absolute rates until the solution is written
+    n = q.shape[0]
+    absolute_into(q, dq, sn, cs, out)
+    for i in range(n):
+        out[i] = out[i] * out[i]
+    for i in range(n):
+        r = tau[i] - ggamma[i] * sn[i]
+        if i + 1 < n:
+            r -= tau[i + 1]
+        si = sn[i]
+        ci = cs[i]
+        for j in range(n):
+            if j != i:
+                r -= beta[i, j] * (si * cs[j] - ci * sn[j]) * out[j]
+        rhs[i] = r
+        for j in range(i):   # M_theta is symmetric: its lower triangle
+            L[i, j] = beta[i, j] * (ci * cs[j] + si * sn[j])
+        L[i, i] = beta[i, i] + inertia[i]
+    cholesky_solve_into(L, rhs)
     prev = 0.0
     for i in range(n):
         out[i] = rhs[i] - prev

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +26,9 @@ import pinocchio as pin
 from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.dynamics import NonFiniteStateError, check_state
 from tspfl_core.model import Robot
+from tspfl_core.perturbation import (Actuator, Perturbations, Push, Pushes,
+                                     Sensor)
+from tspfl_core.plant import Plant
 
 #: Why a command was refused; index i is tspfl_msgs/SimulatorStatus REFUSED_* = i.
 REFUSAL_KINDS = ('length', 'unknown_name', 'duplicate_name', 'non_finite',
@@ -150,11 +153,23 @@ class Simulator:
     ``tspfl_core.chain``, compiled; tested against Pinocchio's).
 
     ``time_ns`` is the sim time of the current state; ``tau`` the torque
-    applied over the last :meth:`advance` (what /joint_states reports as
-    effort), exactly 0 on passive joints.
+    the motors applied over the last :meth:`advance` (what /joint_states
+    reports as effort), exactly 0 on passive joints.
+
+    Imperfect worlds (all off by default): ``plant`` integrates another
+    robot than ``robot`` (its own links, friction and motor inertia,
+    ``tspfl_core.plant``), and ``perturbations`` (``tspfl_core.
+    perturbation``) put the sensor, the actuators and pushes between the
+    state and the controller; ``period_steps`` physics steps make one
+    publish period (the sensor's and the actuator's delays count those).
+    ``q``, ``dq`` are always the true state and ``measured`` is what the
+    robot's sensors report of it.
     """
 
-    def __init__(self, robot: Robot, physics_step: float, q0=None, dq0=None):
+    def __init__(self, robot: Robot, physics_step: float, q0=None, dq0=None,
+                 *, plant: Optional[Plant] = None,
+                 perturbations: Optional[Perturbations] = None,
+                 period_steps: int = 1):
         if not (math.isfinite(physics_step) and physics_step > 0):
             raise ValueError(f'physics_step: must be > 0 s, got {physics_step}')
         self.robot = robot
@@ -166,10 +181,46 @@ class Simulator:
         self.steps = 0
         self.offset_ns = 0          # time skipped by resets (see reset)
         self.tau = np.zeros(robot.n)
+        self.push_torque = np.zeros(robot.n)    # over the last physics step
+        if plant is not None and plant.links.n != robot.n:
+            raise ValueError(f'plant: {plant.links.n} joints, the robot has '
+                             f'{robot.n}')
+        self.plant = plant
+        self.perturbations = (perturbations or Perturbations()).validate(
+            robot.n)
+        pert = self.perturbations
+        period = period_steps * self.physics_step
+        sensor_rng, actuator_rng, push_rng = pert.streams()
+        self.sensor = (None if pert.sensor.exact else
+                       Sensor(pert.sensor, robot.n, period, sensor_rng))
+        self.actuator = (None if pert.actuator.exact else
+                         Actuator(pert.actuator, robot.torque_limits, period,
+                                  self.physics_step, actuator_rng))
+        self.pushes = Pushes(robot.n,
+                             pert.random_pushes.draw(push_rng, robot.n))
         self.q, self.dq = self.initial_state(q0, dq0)
+        self.measured = self._restart_sensor()
         # compiles the physics (numba; cached on disk) now, not in the
         # middle of the first control period
         rk4_steps(self.chain, self.q, self.dq, self.tau, self.physics_step, 0)
+        if plant is not None:
+            plant.steps(self.q, self.dq, self.tau, self.physics_step, 0)
+
+    @property
+    def imperfect(self) -> bool:
+        """Anything between the model and the world is switched on."""
+        return (self.plant is not None or self.sensor is not None
+                or self.actuator is not None)
+
+    def _restart_sensor(self):
+        if self.sensor is None:
+            return self.q, self.dq
+        return self.sensor.restart(self.q, self.dq)
+
+    def push(self, push: Push) -> None:
+        """Apply ``push`` (its start in s of sim time; one already past
+        starts now). Raises ValueError naming what is wrong."""
+        self.pushes.add(push)
 
     def initial_state(self, q0=None, dq0=None):
         """(q, dq) from optional values; empty or None = hanging at rest."""
@@ -192,7 +243,8 @@ class Simulator:
         return self.time_ns * 1e-9
 
     def advance(self, tau: np.ndarray, steps: int) -> None:
-        """Integrate ``steps`` physics steps holding ``tau`` (n,).
+        """Integrate ``steps`` physics steps holding the command ``tau``
+        (n,) (through the actuators, when they are imperfect).
 
         Raises NonFiniteStateError (state unchanged) if the integration
         diverges.
@@ -200,15 +252,40 @@ class Simulator:
         tau = np.asarray(tau, dtype=float)
         if tau[self.robot.passive].any():       # (NaN counts as non-zero)
             raise ValueError('torque on a passive joint')  # never: checked
-        q, dq = rk4_steps(self.chain, self.q, self.dq, tau,
-                          self.physics_step, steps)
+        dt = self.physics_step
+        t0 = self.time
+        pushed = self.pushes.active or \
+            self.pushes.next_start < t0 + steps * dt
+        if self.actuator is None and not pushed:
+            if self.plant is None:
+                q, dq = rk4_steps(self.chain, self.q, self.dq, tau, dt, steps)
+            else:
+                q, dq = self.plant.steps(self.q, self.dq, tau, dt, steps)
+            applied = tau
+            push = None
+        else:
+            torques = (np.repeat(tau[None], steps, 0) if self.actuator is None
+                       else self.actuator.period_torques(tau, steps))
+            q, dq = self.q, self.dq
+            push = None
+            for k in range(steps):
+                push = self.pushes.torque(t0 + k * dt, dt)
+                u = torques[k] if push is None else torques[k] + push
+                if self.plant is None:
+                    q, dq = rk4_steps(self.chain, q, dq, u, dt)
+                else:
+                    q, dq = self.plant.steps(q, dq, u, dt)
+            applied = torques[-1]
         # (a finite sum proves every entry finite: the cheap test)
         if not math.isfinite(sum(q.tolist()) + sum(dq.tolist())):
             raise NonFiniteStateError(
                 f'the integration diverged after t = {self.time:.3f} s')
         self.q, self.dq = q, dq
-        self.tau = tau.copy()
+        self.tau = applied.copy()
+        self.push_torque = np.zeros(self.robot.n) if push is None else push
         self.steps += steps
+        self.measured = (self.sensor.measure(q, dq) if self.sensor is not None
+                         else (q, dq))
 
     def reset(self, q, dq, skip_steps: int) -> None:
         """Replace the state; time moves on by ``skip_steps`` physics steps
@@ -217,6 +294,9 @@ class Simulator:
         self.q, self.dq = q.copy(), dq.copy()
         self.tau = np.zeros(self.robot.n)
         self.offset_ns += skip_steps * self.step_ns
+        if self.actuator is not None:
+            self.actuator.restart()
+        self.measured = self._restart_sensor()
 
     def chain_points(self) -> np.ndarray:
         """(n + 1, 3) world positions (m) of the joints and the tip."""
