@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SimulatorStatus.msg"
   "srv/PlanSwingUp.srv"
   "srv/ResetSimulation.srv"
+  "srv/ApplyPush.srv"
   "action/PlanSwingUp.action"
   DEPENDENCIES builtin_interfaces std_msgs trajectory_msgs
 )

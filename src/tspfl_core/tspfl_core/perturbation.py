@@ -11,7 +11,9 @@ Each publish period of the simulator runs, in this order:
    (``torque_noise`` N m, drawn once per period), and is clipped to the
    limits; passive joints get exactly 0;
 2. **pushes** (:class:`Pushes`): external torque pulses on any joint,
-   passive ones included, evaluated at the start of each physics step;
+   passive ones included, evaluated at the middle of each physics step
+   (so a rectangle whose edges fall on physics steps covers exactly its
+   steps, and a Gaussian's impulse is its integral by the midpoint rule);
 3. the **plant** (``tspfl_core.plant``) integrates the physics steps;
 4. **measurement** (:class:`Sensor`): the true state ``delay`` s ago
    (whole publish periods), positions through an encoder of
@@ -380,8 +382,9 @@ class Pushes:
         if not self.active:
             return None
         tau = np.zeros(self.n)
+        mid = t + 0.5 * dt              # (edges on steps: no rounding)
         for p in self.active:
-            tau[p.joint] += p.torque(t)
+            tau[p.joint] += p.torque(mid)
         self.active = [p for p in self.active if p.end > t + dt]
         self.impulse += tau * dt
         return tau

@@ -160,8 +160,9 @@ def plant_links(robot: Robot, *, mass: Optional[Sequence[float]] = None,
                 inertia: Optional[Sequence[float]] = None,
                 prefix: str = 'plant.') -> Robot:
     """``robot`` with the link parameters given replaced (None or empty:
-    the robot's own); the torque limits and joint names stay. Refuses bad
-    values with a ValueError naming ``prefix`` + the field."""
+    the robot's own; one value: for every link); the torque limits and
+    joint names stay. Refuses bad values with a ValueError naming
+    ``prefix`` + the field."""
     from tspfl_core.model import ModelSpecError
     s = robot.spec
     values = {}
@@ -169,8 +170,13 @@ def plant_links(robot: Robot, *, mass: Optional[Sequence[float]] = None,
                              ('length', length, s.lengths),
                              ('com_distance', com_distance, s.com_distances),
                              ('inertia', inertia, s.inertias)):
-        values[name] = list(own) if given is None or len(given) == 0 \
-            else list(given)
+        if given is not None and np.isscalar(given):
+            given = [given]
+        if given is None or len(given) == 0:
+            values[name] = list(own)
+        else:                       # one value for every link, or one each
+            given = list(given)
+            values[name] = given[0] if len(given) == 1 else given
     try:
         return Robot.from_pattern(
             s.pattern, torque_limit=list(s.torque_limits),

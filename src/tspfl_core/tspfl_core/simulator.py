@@ -181,7 +181,10 @@ class Simulator:
         self.steps = 0
         self.offset_ns = 0          # time skipped by resets (see reset)
         self.tau = np.zeros(robot.n)
-        self.push_torque = np.zeros(robot.n)    # over the last physics step
+        # over the last physics step (no push: this one array, read-only)
+        self._no_push = np.zeros(robot.n)
+        self._no_push.flags.writeable = False
+        self.push_torque = self._no_push
         if plant is not None and plant.links.n != robot.n:
             raise ValueError(f'plant: {plant.links.n} joints, the robot has '
                              f'{robot.n}')
@@ -282,7 +285,7 @@ class Simulator:
                 f'the integration diverged after t = {self.time:.3f} s')
         self.q, self.dq = q, dq
         self.tau = applied.copy()
-        self.push_torque = np.zeros(self.robot.n) if push is None else push
+        self.push_torque = self._no_push if push is None else push
         self.steps += steps
         self.measured = (self.sensor.measure(q, dq) if self.sensor is not None
                          else (q, dq))
@@ -293,14 +296,21 @@ class Simulator:
         q, dq = check_state(self.robot, q, dq)
         self.q, self.dq = q.copy(), dq.copy()
         self.tau = np.zeros(self.robot.n)
+        self.push_torque = self._no_push
         self.offset_ns += skip_steps * self.step_ns
         if self.actuator is not None:
             self.actuator.restart()
         self.measured = self._restart_sensor()
 
+    @property
+    def body(self) -> Robot:
+        """The robot as simulated: the plant's links, else the model."""
+        return self.robot if self.plant is None else self.plant.links
+
     def chain_points(self) -> np.ndarray:
-        """(n + 1, 3) world positions (m) of the joints and the tip."""
-        robot = self.robot
+        """(n + 1, 3) world positions (m) of the joints and the tip (of the
+        plant's links when they differ from the model's)."""
+        robot = self.body
         model, data = robot.model, robot.data
         pin.forwardKinematics(model, data, self.q)
         pts = [np.array(data.oMi[j].translation) for j in range(1, model.njoints)]
@@ -310,5 +320,5 @@ class Simulator:
 
     def center_of_mass(self) -> np.ndarray:
         """(3,) world position of the chain's centre of mass (m)."""
-        return np.array(pin.centerOfMass(self.robot.model, self.robot.data,
-                                         self.q))
+        robot = self.body
+        return np.array(pin.centerOfMass(robot.model, robot.data, self.q))

@@ -38,3 +38,8 @@ float64[] torque_limits             # [N m] per joint, 0 on passive joints
 uint64 resets                       # [1] resets done through the reset service
 float64 command_age_max             # [s] realtime: the oldest the applied command was (sim time since it arrived) over the periods integrated since the previous status; a controller that answers every state keeps it at one publish_period or less (0 in lockstep and before the first command)
 uint64 command_timeouts             # [1] realtime: publish periods integrated with zero torque because the held command was older than realtime.command_timeout
+uint64 perturbation_seed            # [-] perturbation.seed: the seed of the sensor, actuator and random-push noise
+string perturbations                # [-] what makes the simulated robot imperfect, one line (plant, sensor, actuator, pushes); empty: nothing (the plant is the model, measured = true state)
+uint64 pushes_applied               # [1] torque pulses begun so far (random ones and those asked for on /sim/push)
+float64[] push_impulse              # [N m s] per joint: the integral of the push torque applied so far
+float64[] push_torque               # [N m] per joint: the push torque applied over the last physics step

@@ -19,18 +19,30 @@ last accepted command is held, zero torque after ``command_timeout`` of
 sim time without one. At most :data:`MAX_CATCH_UP` publish periods are
 integrated per tick; further behind, the pacing restarts from the present
 (sim time slows down instead of integrating a long stretch at once).
+
+Imperfect worlds (``plant.*``, ``sensor.*``, ``actuator.*``, ``pushes.*``,
+all off by default): the plant may differ from the model
+(:class:`PlantConfig`), the sensors, the actuators and pushes sit between
+it and the controller (``tspfl_core.perturbation``). Then /joint_states
+carries what the sensors measure and the true state goes out as well
+(``publish_true``); pushes are also asked for at run time (:meth:`SimCore.
+push`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 import numpy as np
 
 from tspfl_core.dynamics import NonFiniteStateError
 from tspfl_core.model import Robot
+from tspfl_core.perturbation import (GAUSSIAN_SPAN, PUSH_SHAPES,
+                                     ActuatorSettings, Perturbations, Push,
+                                     RandomPushes, SensorSettings)
+from tspfl_core.plant import COULOMB_VELOCITY, Plant, plant_links
 from tspfl_core.simulator import (REFUSAL_KINDS, Command, CommandChecker,
                                   CommandError, Simulator, period_steps)
 
@@ -49,6 +61,118 @@ WAIT_REPORT_AFTER = 2.0
 TARGET_SHOWN_NS = NS
 
 
+#: N m, the largest |torque| of a push asked for at run time
+PUSH_TORQUE_MAX = 1000.0
+#: s, the longest duration of a push asked for at run time
+PUSH_DURATION_MAX = 60.0
+
+
+def _values(x) -> Optional[List[float]]:
+    """A parameter's array as a list (None stays None)."""
+    return None if x is None else [float(v) for v in x]
+
+
+@dataclass
+class PlantConfig:
+    """The ``plant.*`` parameters: the simulated robot where it differs
+    from the model (link arrays None or empty = the model's; one value =
+    every link or joint)."""
+    mass: Optional[Sequence[float]] = None
+    length: Optional[Sequence[float]] = None
+    com_distance: Optional[Sequence[float]] = None
+    inertia: Optional[Sequence[float]] = None
+    viscous_friction: Sequence[float] = (0.0,)
+    coulomb_friction: Sequence[float] = (0.0,)
+    coulomb_velocity: float = COULOMB_VELOCITY
+    motor_inertia: Sequence[float] = (0.0,)
+
+    def build(self, robot: Robot) -> Optional[Plant]:
+        """The plant, or None when it is the model itself (the simulator's
+        fast path). Raises ValueError naming the parameter."""
+        links = plant_links(robot, mass=self.mass, length=self.length,
+                            com_distance=self.com_distance,
+                            inertia=self.inertia)
+        plant = Plant.make(links, viscous=list(self.viscous_friction),
+                           coulomb=list(self.coulomb_friction),
+                           coulomb_velocity=self.coulomb_velocity,
+                           motor_inertia=list(self.motor_inertia))
+        if plant.nominal and _same_links(links, robot):
+            return None
+        return plant
+
+
+def _same_links(a: Robot, b: Robot) -> bool:
+    sa, sb = a.spec, b.spec
+    return all(tuple(getattr(sa, k)) == tuple(getattr(sb, k)) for k in
+               ('masses', 'lengths', 'com_distances', 'inertias'))
+
+
+def _fmt(values, unit: str) -> str:
+    v = [float(x) for x in np.atleast_1d(values)]
+    if len(set(v)) == 1:
+        return f'{v[0]:g} {unit}'
+    return '[' + ', '.join(f'{x:g}' for x in v) + f'] {unit}'
+
+
+def perturbation_summary(robot: Robot, plant: Optional[Plant],
+                         pert: Perturbations) -> str:
+    """One line: what makes the simulated robot imperfect ('' nothing)."""
+    parts = []
+    if plant is not None:
+        bits = []
+        sp, sr = plant.links.spec, robot.spec
+        for key, label, unit in (('masses', 'mass', 'kg'),
+                                 ('lengths', 'length', 'm'),
+                                 ('com_distances', 'COM distance', 'm'),
+                                 ('inertias', 'inertia', 'kg m^2')):
+            if tuple(getattr(sp, key)) != tuple(getattr(sr, key)):
+                bits.append(f'{label} {_fmt(getattr(sp, key), unit)}')
+        if plant.viscous.any():
+            bits.append(f'viscous friction '
+                        f'{_fmt(plant.viscous, "N m s/rad")}')
+        if plant.coulomb.any():
+            bits.append(f'Coulomb friction {_fmt(plant.coulomb, "N m")} '
+                        f'(half at {plant.coulomb_velocity:g} rad/s)')
+        if plant.motor.any():
+            bits.append(f'motor inertia '
+                        f'{_fmt(np.diag(plant.motor), "kg m^2")}')
+        parts.append('plant: ' + ', '.join(bits))
+    s = pert.sensor
+    if not s.exact:
+        bits = []
+        if s.position_noise:
+            bits.append(f'position noise {s.position_noise:g} rad')
+        if s.velocity_noise:
+            bits.append(f'velocity noise {s.velocity_noise:g} rad/s')
+        if s.encoder_counts:
+            bits.append(f'encoder {s.encoder_counts} counts/turn')
+        if s.velocity_source != 'sensor':
+            bits.append(f'velocity {s.velocity_source}')
+        if s.delay:
+            bits.append(f'delay {s.delay:g} s')
+        parts.append('sensor: ' + ', '.join(bits))
+    a = pert.actuator
+    if not a.exact:
+        bits = []
+        if a.torque_noise:
+            bits.append(f'torque noise {a.torque_noise:g} N m')
+        if a.response != 1.0:
+            bits.append(f'response {a.response:g}')
+        if a.time_constant:
+            bits.append(f'time constant {a.time_constant:g} s')
+        if a.delay:
+            bits.append(f'delay {a.delay:g} s')
+        parts.append('actuator: ' + ', '.join(bits))
+    r = pert.random_pushes
+    if r.count:
+        joints = list(r.joints) or 'all'
+        parts.append(f'pushes: {r.count} random in [{r.start:g}, {r.end:g})'
+                     f' s, {r.amplitude_min:g}..{r.amplitude_max:g} N m, '
+                     f'widths {r.width_min:g}..{r.width_max:g} s, joints '
+                     f'{joints}')
+    return '; '.join(parts)
+
+
 @dataclass
 class SimConfig:
     """The parameters :class:`SimCore` uses (units as in sim_parameters)."""
@@ -62,9 +186,41 @@ class SimConfig:
     marker_period: float = 0.04
     initial_position: Optional[Sequence[float]] = None
     initial_velocity: Optional[Sequence[float]] = None
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    perturbations: Perturbations = field(default_factory=Perturbations)
 
     @classmethod
     def from_parameters(cls, p: dict) -> 'SimConfig':
+        plant = PlantConfig(
+            mass=_values(p['plant.mass']), length=_values(p['plant.length']),
+            com_distance=_values(p['plant.com_distance']),
+            inertia=_values(p['plant.inertia']),
+            viscous_friction=_values(p['plant.viscous_friction']),
+            coulomb_friction=_values(p['plant.coulomb_friction']),
+            coulomb_velocity=p['plant.coulomb_velocity'],
+            motor_inertia=_values(p['plant.motor_inertia']))
+        pert = Perturbations(
+            seed=p['perturbation.seed'],
+            sensor=SensorSettings(
+                position_noise=p['sensor.position_noise'],
+                velocity_noise=p['sensor.velocity_noise'],
+                encoder_counts=p['sensor.encoder_counts'],
+                velocity_source=p['sensor.velocity_source'],
+                delay=p['sensor.delay']),
+            actuator=ActuatorSettings(
+                torque_noise=p['actuator.torque_noise'],
+                response=p['actuator.response'],
+                time_constant=p['actuator.time_constant'],
+                delay=p['actuator.delay']),
+            random_pushes=RandomPushes(
+                count=p['pushes.random_count'],
+                start=p['pushes.random_start'], end=p['pushes.random_end'],
+                amplitude_min=p['pushes.random_amplitude_min'],
+                amplitude_max=p['pushes.random_amplitude_max'],
+                width_min=p['pushes.random_width_min'],
+                width_max=p['pushes.random_width_max'],
+                joints=tuple(int(j) for j in
+                             (p['pushes.random_joints'] or ()))))
         return cls(mode=p['mode'], physics_step=p['physics_step'],
                    publish_period=p['publish_period'],
                    clock_period=p['clock_period'],
@@ -73,7 +229,8 @@ class SimConfig:
                    command_timeout=p['realtime.command_timeout'],
                    marker_period=p['marker_period'],
                    initial_position=p['initial_position'],
-                   initial_velocity=p['initial_velocity'])
+                   initial_velocity=p['initial_velocity'],
+                   plant=plant, perturbations=pert)
 
 
 @dataclass
@@ -148,6 +305,11 @@ class StatusFigures:
     faults: int
     command_age_max: float
     command_timeouts: int
+    perturbation_seed: int = 0
+    perturbations: str = ''
+    pushes_applied: int = 0
+    push_impulse: List[float] = field(default_factory=list)
+    push_torque: List[float] = field(default_factory=list)
 
 
 class SimCore:
@@ -162,10 +324,21 @@ class SimCore:
         self.lockstep = config.mode == 'lockstep'
         self.period_steps = period_steps(config.physics_step,
                                          config.publish_period)
-        self.sim = Simulator(robot, config.physics_step)
+        self.plant = config.plant.build(robot)
+        self.sim = Simulator(robot, config.physics_step,
+                             config.initial_position, config.initial_velocity,
+                             plant=self.plant,
+                             perturbations=config.perturbations,
+                             period_steps=self.period_steps)
         self.initial = self.sim.initial_state(config.initial_position,
                                               config.initial_velocity)
-        self.sim.q, self.sim.dq = (x.copy() for x in self.initial)
+        self.perturbations = perturbation_summary(
+            robot, self.plant, self.sim.perturbations)
+        self.pushes_requested = 0
+        #: publish the true state besides the measured one: the simulated
+        #: robot is imperfect, or pushes are (or were) scheduled
+        self.publish_true = self.sim.imperfect or bool(
+            self.sim.pushes.pending)
         self.period_ns = self.period_steps * self.sim.step_ns
         self.checker = CommandChecker(robot)
         self.names = list(robot.joint_names)
@@ -416,7 +589,57 @@ class SimCore:
             clipped=cmd.clipped.tolist() if cmd else [False] * n,
             resets=self.resets, faults=self.faults,
             command_age_max=age_max,
-            command_timeouts=self.timeouts)
+            command_timeouts=self.timeouts,
+            perturbation_seed=int(sim.perturbations.seed),
+            perturbations=self.perturbations_text(),
+            pushes_applied=sim.pushes.applied,
+            push_impulse=sim.pushes.impulse.tolist(),
+            push_torque=sim.push_torque.tolist())
+
+    def perturbations_text(self) -> str:
+        """/sim/status ``perturbations``: the start-up summary, and the
+        pushes asked for on /sim/push."""
+        text = self.perturbations
+        if self.pushes_requested:
+            asked = f'{self.pushes_requested} pushes requested'
+            text = f'{text}; {asked}' if text else asked
+        return text
+
+    # -- pushes ---------------------------------------------------------------
+    def push(self, joint: str, torque: float, duration: float,
+             start_time: float, shape: str) -> Push:
+        """Schedule a push (the /sim/push request's fields: joint name, N m,
+        s, s of sim time, '' | 'rectangle' | 'gaussian'). A pulse that would
+        begin before now begins now (a Gaussian's peak is then
+        GAUSSIAN_SPAN durations later). Returns the push scheduled; raises
+        ValueError naming the field (nothing scheduled)."""
+        if joint not in self.names:
+            raise ValueError(f'joint: unknown joint {joint!r} (the joints '
+                             f'are {self.names})')
+        torque, duration, start_time = (float(torque), float(duration),
+                                        float(start_time))
+        if not (math.isfinite(torque) and abs(torque) <= PUSH_TORQUE_MAX):
+            raise ValueError(f'torque: must be finite and within '
+                             f'+-{PUSH_TORQUE_MAX:g} N m, got {torque}')
+        if not (math.isfinite(duration)
+                and 0.0 < duration <= PUSH_DURATION_MAX):
+            raise ValueError(f'duration: must be in (0, '
+                             f'{PUSH_DURATION_MAX:g}] s, got {duration}')
+        if not (math.isfinite(start_time) and start_time <= 1e9):
+            raise ValueError(f'start_time: must be finite and at most 1e9 s '
+                             f'of sim time, got {start_time}')
+        shape = shape or 'rectangle'
+        if shape not in PUSH_SHAPES:
+            raise ValueError(f"shape: must be '' or one of "
+                             f'{list(PUSH_SHAPES)}, got {shape!r}')
+        now = self.sim.time
+        lead = 0.0 if shape == 'rectangle' else GAUSSIAN_SPAN * duration
+        start = max(start_time, now + lead)
+        p = Push(self.names.index(joint), torque, start, duration, shape)
+        self.sim.push(p)
+        self.pushes_requested += 1
+        self.publish_true = True
+        return p
 
     # -- reset ----------------------------------------------------------------
     def reset(self, q, dq, now: float) -> None:

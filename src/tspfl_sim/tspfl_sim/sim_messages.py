@@ -18,7 +18,8 @@ STATUS_FIELDS = ('steps', 'physics_step', 'publish_period',
                  'commands_accepted', 'commands_stale', 'commands_refused',
                  'commands_clipped', 'last_refusal', 'effort_requested',
                  'effort', 'clipped', 'resets', 'command_age_max',
-                 'command_timeouts')
+                 'command_timeouts', 'perturbation_seed', 'perturbations',
+                 'pushes_applied', 'push_impulse', 'push_torque')
 
 
 class Markers:
@@ -84,6 +85,14 @@ def clipped_text(names, cmd) -> str:
     return 'clipped effort command to the torque limits: ' + ', '.join(
         f'{names[j]} {cmd.requested[j]:.3f} -> {cmd.tau[j]:.3f} N m'
         for j in np.nonzero(cmd.clipped)[0])
+
+
+def push_text(names, p) -> str:
+    """The answer to a /sim/push request that was scheduled."""
+    when = ('from' if p.shape == 'rectangle' else 'peaking at')
+    return (f'push of {p.amplitude:g} N m on {names[p.joint]} ({p.shape}, '
+            f'{p.duration:g} s) {when} t = {p.start:.6f} s, impulse '
+            f'{p.impulse:.6g} N m s')
 
 
 def state_text(sim) -> str:

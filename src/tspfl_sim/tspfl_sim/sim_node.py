@@ -1,13 +1,19 @@
 """The simulator node: the full underactuated dynamics over ROS 2.
 
 Publishes /joint_states (sensor_msgs/JointState: position rad, velocity
-rad/s, effort = the torque applied over the publish period that ended at the
-stamp, N m), /clock (sim time), /robot_description (URDF, transient-local),
+rad/s as the robot's sensors measure them, effort = the torque the motors
+applied over the last physics step of the period that ended at the stamp,
+N m), /clock (sim time), /robot_description (URDF, transient-local),
 /markers (links, joints, COM and the controller's task-space target) and
 /sim/status (tspfl_msgs/SimulatorStatus). Takes effort commands on
 /effort_command (sensor_msgs/JointState: name + effort of every actuated
-joint; header.stamp = the stamp of the /joint_states they answer), and
-/sim/reset (tspfl_msgs/srv/ResetSimulation).
+joint; header.stamp = the stamp of the /joint_states they answer),
+/sim/reset (tspfl_msgs/srv/ResetSimulation) and /sim/push
+(tspfl_msgs/srv/ApplyPush). When the simulated robot is imperfect (the
+``plant.*``, ``sensor.*``, ``actuator.*`` and ``pushes.*`` parameters, or
+once a push was asked for) the true state goes out too, with the same
+stamp, on /sim/true_joint_states (effort = motor torque + push torque);
+otherwise /joint_states is the true state and nothing more is sent.
 
 The rules (lockstep and realtime timing, refusals, status, reset) are in
 :mod:`tspfl_sim.sim_core`, the parameters in :mod:`tspfl_sim.sim_parameters`,
@@ -28,6 +34,7 @@ from __future__ import annotations
 import time
 import traceback
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -37,7 +44,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tspfl_msgs.msg import SimulatorStatus
-from tspfl_msgs.srv import ResetSimulation
+from tspfl_msgs.srv import ApplyPush, ResetSimulation
 from visualization_msgs.msg import MarkerArray
 
 from tspfl_core.model import Robot, to_urdf
@@ -52,8 +59,8 @@ from tspfl_ros.spinning import (guard, loop_node, run_node, serialized_codecs,
 from tspfl_ros.stamps import ns_of, set_stamp, stamp_of
 from tspfl_ros.throttle import ThrottledLog
 from tspfl_sim.sim_core import SimConfig, SimCore
-from tspfl_sim.sim_messages import (Markers, clipped_text, state_text,
-                                    status_message)
+from tspfl_sim.sim_messages import (Markers, clipped_text, push_text,
+                                    state_text, status_message)
 from tspfl_sim.sim_parameters import SIM_PARAMETERS
 
 STEADY = ClockType.STEADY_TIME
@@ -80,6 +87,10 @@ class SimNode(Node):
 
         self.js_pub = self.create_publisher(JointState, 'joint_states',
                                             qos.JOINT_STATES)
+        # (made at start-up, so that subscribers have matched by the time
+        # a push switches it on)
+        self.true_pub = self.create_publisher(
+            JointState, '~/true_joint_states', qos.JOINT_STATES)
         self.clock_pub = self.create_publisher(ClockMsg, 'clock', qos.RELIABLE)
         self.description_pub = self.create_publisher(
             String, 'robot_description', qos.LATCHED)
@@ -92,6 +103,8 @@ class SimNode(Node):
             self, p['serialized_io'],
             JointStateReader(act, effort=len(act)),
             JointStateWriter(core.names, n, n, n))
+        self.true_writer = (None if self.js_writer is None else
+                            JointStateWriter(core.names, n, n, n))
         self.loop = loop_node('sim_loop', context=self.context)
         subscribe_loop(self.loop, JointState, 'effort_command', qos.RELIABLE,
                        self.command_reader, self.guard(self.on_command_raw),
@@ -100,6 +113,7 @@ class SimNode(Node):
                                  self.guard(self.on_target), qos.RELIABLE)
         self.create_service(ResetSimulation, '~/reset',
                             self.guard(self.on_reset))
+        self.create_service(ApplyPush, '~/push', self.guard(self.on_push))
         steady = Clock(clock_type=STEADY)
         self.status_timer = self.create_timer(
             p['status_period'], self.guard(self.publish_status), clock=steady)
@@ -114,6 +128,8 @@ class SimNode(Node):
 
         self.js = JointState()              # built once, refilled
         self.js.name = core.names
+        self.true_js = JointState()
+        self.true_js.name = core.names
         self.clock_msg = ClockMsg()
         self.markers = None
         self.description_pub.publish(String(data=to_urdf(self.robot.spec)))
@@ -121,6 +137,10 @@ class SimNode(Node):
                  f'{p["physics_step"] * 1e3:g} ms, publish period '
                  f'{p["publish_period"] * 1e3:g} ms) from '
                  f'{state_text(self.sim)}')
+        if core.perturbations:
+            log.info(f'imperfect: {core.perturbations} (seed '
+                     f'{p["perturbation.seed"]}); the true state on '
+                     f'{self.true_pub.topic_name}')
         self.publish_state()
 
     # -- faults and parameters ------------------------------------------------
@@ -161,27 +181,48 @@ class SimNode(Node):
         period's work began (thread CPU time), for the timing on /sim/status."""
         sim = self.sim
         out = self.core.publication(time.monotonic())
+        q, dq = sim.measured            # (sim.q, sim.dq themselves if exact)
         w = self.js_writer
         if w is not None:
-            w.position[:] = sim.q
-            w.velocity[:] = sim.dq
+            w.position[:] = q
+            w.velocity[:] = dq
             w.effort[:] = sim.tau
             self.js_pub.publish(w.pack(out.time_ns))
         else:
             js = self.js
             set_stamp(js.header.stamp, out.time_ns)
-            js.position = sim.q.tolist()
-            js.velocity = sim.dq.tolist()
+            js.position = q.tolist()
+            js.velocity = dq.tolist()
             js.effort = sim.tau.tolist()
             self.js_pub.publish(js)
         if out.clock:
             set_stamp(self.clock_msg.clock, out.time_ns)
             self.clock_pub.publish(self.clock_msg)
         t1 = time.thread_time()
+        if self.core.publish_true:
+            self.publish_true(out.time_ns)
         if out.markers:
             self.publish_markers(out.time_ns)
         if t0 is not None:
             self.core.timed(t1 - t0, time.thread_time() - t0)
+
+    def publish_true(self, time_ns: int) -> None:
+        """/sim/true_joint_states: the true state, effort = motor torque +
+        push torque (over the last physics step)."""
+        sim = self.sim
+        w = self.true_writer
+        if w is not None:
+            w.position[:] = sim.q
+            w.velocity[:] = sim.dq
+            np.add(sim.tau, sim.push_torque, out=w.effort)
+            self.true_pub.publish(w.pack(time_ns))
+        else:
+            js = self.true_js
+            set_stamp(js.header.stamp, time_ns)
+            js.position = sim.q.tolist()
+            js.velocity = sim.dq.tolist()
+            js.effort = (sim.tau + sim.push_torque).tolist()
+            self.true_pub.publish(js)
 
     def publish_markers(self, time_ns: int) -> None:
         if self.markers is None:
@@ -294,6 +335,21 @@ class SimNode(Node):
         self.get_logger().info(resp.message)
         self.publish_state()
         self.core.stepped(time.monotonic())
+        return resp
+
+    def on_push(self, req, resp):
+        try:
+            p = self.core.push(req.joint, req.torque, req.duration,
+                               req.start_time, req.shape)
+        except ValueError as exc:
+            resp.success = False
+            resp.message = f'refused: {exc}'
+            self.get_logger().warning(f'push {resp.message}')
+            return resp
+        resp.success = True
+        resp.start_time = p.start
+        resp.message = push_text(self.core.names, p)
+        self.get_logger().info(resp.message)
         return resp
 
     # -- spinning -------------------------------------------------------------

@@ -68,3 +68,101 @@ SIM_PARAMETERS = (
           'change applies at the next reset with an empty request',
           array='double_array', read_only=False),
 )
+
+# -- imperfect worlds (tspfl_core.plant, tspfl_core.perturbation): all off by
+# default, read at start-up only
+PERTURBATION_PARAMETERS = (
+    Param('perturbation.seed', 0,
+          'seed of the sensor, actuator and random-push noise (one '
+          'numpy SeedSequence split into a stream each: the same seed '
+          'repeats a run exactly)', low=0),
+    Param('plant.mass', None,
+          "kg, the simulated links' masses where they differ from the "
+          "model's (robot.mass, which the planner and controller use): one "
+          'value for all links or one per link; unset or empty = '
+          'robot.mass', array='double_array', low=0.0),
+    Param('plant.length', None,
+          "m, the simulated links' lengths: one or one per link; unset or "
+          'empty = robot.length', array='double_array', low=0.0),
+    Param('plant.com_distance', None,
+          "m, joint to the simulated link's COM: one or one per link; unset "
+          "or empty = the model's COM distances (as robot.com_distance "
+          'made them)', array='double_array', low=0.0),
+    Param('plant.inertia', None,
+          "kg m^2, the simulated links' inertia about their COM: one or one "
+          'per link; unset or empty = robot.inertia', array='double_array',
+          low=0.0),
+    Param('plant.viscous_friction', [0.0],
+          'N m s/rad, viscous joint friction b (f = b dq): one value for '
+          'all joints or one per joint', low=0.0),
+    Param('plant.coulomb_friction', [0.0],
+          'N m, Coulomb joint friction c (f = c (2/pi) atan(dq / '
+          'plant.coulomb_velocity)): one value for all joints or one per '
+          'joint', low=0.0),
+    Param('plant.coulomb_velocity', 0.01,
+          'rad/s, the Coulomb friction reaches half of c at this joint '
+          'velocity (the smoothing that lets RK4 integrate it)', low=1e-6,
+          high=100.0),
+    Param('plant.motor_inertia', [0.0],
+          "kg m^2, the motors' reflected inertia added to each joint "
+          "(Pinocchio's armature): one value for all joints or one per "
+          'joint', low=0.0),
+    Param('sensor.position_noise', 0.0,
+          'rad, standard deviation of Gaussian noise on each measured '
+          'position (/joint_states)', low=0.0, high=1.0),
+    Param('sensor.velocity_noise', 0.0,
+          'rad/s, standard deviation of Gaussian noise on each measured '
+          'velocity', low=0.0, high=100.0),
+    Param('sensor.encoder_counts', 0,
+          'counts per turn: measured positions rounded to whole multiples '
+          'of 2 pi / counts (0 = exact; else >= 4)', low=0, high=2 ** 31),
+    Param('sensor.velocity_source', 'sensor',
+          "measured velocities: 'sensor' (the true ones, plus "
+          "sensor.velocity_noise) or 'differentiated' (the measured "
+          'positions differentiated over the publish period, plus the '
+          'noise)', choices=('sensor', 'differentiated')),
+    Param('sensor.delay', 0.0,
+          's of sim time: /joint_states reports the state this long ago; a '
+          'whole multiple of publish_period', low=0.0, high=10.0),
+    Param('actuator.torque_noise', 0.0,
+          'N m, standard deviation of Gaussian noise added to the applied '
+          'torque of each actuated joint, drawn once per publish period',
+          low=0.0, high=1000.0),
+    Param('actuator.response', 1.0,
+          'torque response k, per publish period: tau += k (tau_cmd - '
+          'tau) (1 = at once; must be > 0)', low=0.0, high=2.0),
+    Param('actuator.time_constant', 0.0,
+          's, first-order lag of the motor torque, applied per physics '
+          'step (0 = none)', low=0.0, high=10.0),
+    Param('actuator.delay', 0.0,
+          's of sim time: a command acts this much later (zero torque '
+          'until then); a whole multiple of publish_period', low=0.0,
+          high=10.0),
+    Param('pushes.random_count', 0,
+          'Gaussian torque pulses at random times (0 = none)', low=0,
+          high=10_000),
+    Param('pushes.random_start', 0.0,
+          's of sim time: the random pulses peak in [random_start, '
+          'random_end)', low=0.0, high=1e9),
+    Param('pushes.random_end', 10.0,
+          's of sim time, the end of the random pulses\' window', low=0.0,
+          high=1e9),
+    Param('pushes.random_amplitude_min', 0.0,
+          'N m, the smallest |peak torque| of a random pulse (its sign is '
+          'drawn)', low=0.0, high=1000.0),
+    Param('pushes.random_amplitude_max', 0.0,
+          'N m, the largest |peak torque| of a random pulse', low=0.0,
+          high=1000.0),
+    Param('pushes.random_width_min', 0.01,
+          's, the shortest standard deviation of a random pulse', low=1e-4,
+          high=10.0),
+    Param('pushes.random_width_max', 0.01,
+          's, the longest standard deviation of a random pulse', low=1e-4,
+          high=10.0),
+    Param('pushes.random_joints', None,
+          'joint indices (0 = the base joint) the random pulses may hit, '
+          'passive ones included; unset or empty = every joint',
+          array='integer_array', low=0),
+)
+
+SIM_PARAMETERS = SIM_PARAMETERS + PERTURBATION_PARAMETERS
