@@ -152,16 +152,102 @@ def test_the_end_of_a_plan_holds_it(robot, tracked):
 
 def test_a_plan_with_a_hold_balances_then_leaving_the_region_is_safe(
         robot, balanced):
+    """Outside the region for the dwell (10 control periods of 2 ms) the
+    chain has left it: zero torque, latched."""
     core = tracking_core(robot, balanced)
     hold = balanced.hold.position
     core.joint_state(1100 * MS, hold.copy(), np.zeros(5), now=0.0)
     assert core.mode == BALANCING
-    o = core.joint_state(1102 * MS, hold + 1.0, np.zeros(5), now=0.0)
+    for k in range(10):
+        o = core.joint_state((1102 + 2 * k) * MS, hold + 1.0, np.zeros(5),
+                             now=0.0)
+        assert core.mode == BALANCING and o.command[1].any()
+    o = core.joint_state(1122 * MS, hold + 1.0, np.zeros(5), now=0.0)
     assert core.mode == SAFE and 'left the hold region' in core.status
     assert not o.command[1].any()
     # latched: back inside the region is still zero torque
-    core.joint_state(1104 * MS, hold.copy(), np.zeros(5), now=0.0)
+    core.joint_state(1124 * MS, hold.copy(), np.zeros(5), now=0.0)
     assert core.mode == SAFE
+
+
+def test_one_noisy_sample_outside_the_hold_region_does_not_latch(
+        robot, balanced):
+    """A single state (or a few, shorter than hold_dwell) outside the
+    region, then inside again: still balancing, torque on throughout."""
+    core = tracking_core(robot, balanced, hold_dwell=0.01)
+    hold = balanced.hold.position
+    stamp = 1100
+    for outside in (False, True, False, True, True, True, True, False,
+                    False):
+        dq = np.full(5, 0.5 if outside else 0.0)
+        o = core.joint_state(stamp * MS, hold.copy(), dq, now=0.0)
+        stamp += 2
+        assert core.mode == BALANCING
+        assert o.command[1].any() == outside    # (at rest upright: zero)
+    # with no dwell the first sample outside leaves
+    core = tracking_core(robot, balanced, hold_dwell=0.0)
+    core.joint_state(1100 * MS, hold.copy(), np.zeros(5), now=0.0)
+    core.joint_state(1102 * MS, hold.copy(), np.full(5, 0.5), now=0.0)
+    assert core.mode == SAFE
+
+
+def test_the_hold_law_stays_on_while_re_planning_after_leaving(
+        robot, balanced):
+    """Leaving the region with re-planning on: a re-plan is asked for and
+    the hold law keeps its torque until the answer (not zero torque)."""
+    core = tracking_core(robot, balanced, hold_dwell=0.0,
+                         replan=ReplanSettings())
+    hold = balanced.hold.position
+    core.joint_state(1100 * MS, hold.copy(), np.zeros(5), now=0.0)
+    o = core.joint_state(1102 * MS, hold + 0.5, np.zeros(5), now=0.0)
+    assert o.replan is not None and core.pending is not None
+    assert core.mode == BALANCING and o.command[1].any()
+    assert 'holding while re-planning' in core.status
+    o = core.joint_state(1104 * MS, hold + 0.5, np.zeros(5), now=0.0)
+    assert o.replan is None and o.command[1].any()
+    # the re-plan failed: zero torque (latched) until another plan
+    core.replan_done(core.pending['token'], now=1.0, failure='no plan')
+    o = core.joint_state(1106 * MS, hold + 0.5, np.zeros(5), now=1.0)
+    assert core.mode == SAFE and not o.command[1].any()
+    # without it, zero torque at once
+    core = tracking_core(robot, balanced, hold_dwell=0.0,
+                         replan=ReplanSettings(), hold_while_replanning=False)
+    core.joint_state(1100 * MS, hold.copy(), np.zeros(5), now=0.0)
+    o = core.joint_state(1102 * MS, hold + 0.5, np.zeros(5), now=0.0)
+    assert o.replan is not None and core.mode == SAFE
+    assert not o.command[1].any()
+
+
+def test_the_estimator_filters_and_looks_ahead(robot, balanced):
+    """With an EKF the law acts on the estimate (reported beside the
+    measurement); bad estimator settings are refused by name."""
+    from tspfl_core.estimation import EstimatorSettings
+    est = EstimatorSettings(kind='ekf', velocity_noise=0.1,
+                            position_noise=0.001, actuation_delay=0.004)
+    core = tracking_core(robot, balanced, estimator=est)
+    assert core.lead == pytest.approx(0.004)
+    hold = balanced.hold.position
+    rng = np.random.default_rng(0)
+    estimates, reports = [], []
+    for k in range(100):
+        dq = rng.normal(0.0, 0.1, 5)
+        o = core.joint_state((1100 + 2 * k) * MS, hold.copy(), dq, now=0.0)
+        estimates.append(core.dq_est)
+        reports += [(r, dq, core.dq_est) for r in o.states]
+    assert core.mode == BALANCING
+    report, dq, dq_est = reports[-1]
+    assert np.array_equal(report.dq, dq)                # the measurement
+    assert np.array_equal(report.dq_est, dq_est)        # and the estimate
+    # the noise (0.1 rad/s) filtered out
+    assert np.sqrt(np.mean(np.square(estimates[50:]))) < 0.05
+    with pytest.raises(ValueError, match='estimator.kind'):
+        core_for(robot, estimator=EstimatorSettings(kind='kalman'))
+    with pytest.raises(ValueError, match='estimator.actuation_delay'):
+        core_for(robot, estimator=EstimatorSettings(actuation_delay=0.003))
+    with pytest.raises(ValueError, match='hold_region'):
+        core_for(robot, hold_region='ball')
+    with pytest.raises(ValueError, match='hold_dwell'):
+        core_for(robot, hold_dwell=-1.0)
 
 
 def test_gains_that_do_not_fit_the_plan_are_refused(robot, tracked):

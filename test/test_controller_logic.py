@@ -426,14 +426,38 @@ def test_plan_laws_track_balance_and_latch_leaving_the_region():
                        -(tracked.hold.gain @ np.concatenate(
                            [q - [math.pi, 0.0], dq]))[0])
     assert step.deviation == pytest.approx(0.01)
-    # out of the region: said once with the output, then latched
+    # out of the region: latched, the hold's output still given (no
+    # reference: the controller decides whether to apply it)
     far = np.array([math.pi + 0.3, 0.0])
     step = laws.step(1.0, far, dq)
     assert step.phase == balance.LEFT_REGION and step.out is not None
     assert laws.left_at == 1.0 and laws.left_deviation == pytest.approx(0.3)
     for t, state in ((1.002, far), (1.004, q)):
         step = laws.step(t, state, dq)
-        assert step.phase == balance.LEFT_REGION and step.out is None
+        assert step.phase == balance.LEFT_REGION and step.ref is None
+        assert step.out is not None
+
+
+def test_plan_laws_leave_only_after_the_dwell_outside():
+    from balance_plans import upright_plan_msg
+    from tspfl_core import balance
+    from tspfl_ros.messages import reference_from_msg
+    robot = Robot.from_pattern('PA')
+    tracked = reference_from_msg(robot, upright_plan_msg(robot, 0.5,
+                                                         region=0.2))
+    laws = balance.PlanLaws(robot, tracked, dwell=0.01)
+    near, far = np.array([math.pi, 0.0]), np.array([math.pi + 0.3, 0.0])
+    dq = np.zeros(2)
+    # outside for less than the dwell, then back: still balancing
+    for t, q in ((0.6, far), (0.606, far), (0.608, near), (0.61, far)):
+        assert laws.step(t, q, dq).phase == balance.BALANCING
+    # outside for the dwell without a break: left, at its end
+    for t in (0.612, 0.614, 0.616, 0.618):
+        assert laws.step(t, far, dq).phase == balance.BALANCING
+    assert laws.step(0.62, far, dq).phase == balance.LEFT_REGION
+    assert laws.left_at == pytest.approx(0.62)
+    with pytest.raises(ValueError, match='hold_dwell'):
+        balance.PlanLaws(robot, tracked, dwell=-0.1)
 
 
 def test_plan_laws_for_task_acceleration_plans_are_the_tracking_law():

@@ -53,7 +53,9 @@ import numpy as np
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
 from tspfl_core.balance import (BALANCING as PHASE_BALANCING, LEFT_REGION,
-                                TRACKING as PHASE_TRACKING, PlanLaws)
+                                TRACKING as PHASE_TRACKING, PlanLaws,
+                                hold_basin)
+from tspfl_core.estimation import EstimatorSettings, StateEstimator
 from tspfl_core.task_space import PointPolar, make_task_space
 from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, shifted_by_turns,
                                      whole_turns)
@@ -63,6 +65,9 @@ from tspfl_core.tracking import TrackingGains
 IDLE, TRACKING, HOLDING, SAFE, BALANCING = 0, 1, 2, 3, 4
 MODE_NAMES = {IDLE: 'idle', TRACKING: 'tracking', HOLDING: 'holding',
               SAFE: 'safe zero', BALANCING: 'balancing'}
+
+#: how the hold's region is judged: the plan's box, or the estimated basin
+HOLD_REGIONS = ('box', 'basin')
 
 #: rad and rad/s: a restarted simulator's state within this of a plan's
 #: first point (every joint) tracks the plan again from its start
@@ -85,6 +90,25 @@ class CoreSettings:
     hold_simulation: bool = False
     max_planning_time: float = 20.0      # s
     goal_level: int = 0
+    estimator: EstimatorSettings = EstimatorSettings()
+    physics_step: float = 0.001          # s, the estimator's model step
+    hold_dwell: float = 0.02             # s outside before leaving the hold
+    hold_region: str = 'box'             # 'box' (the plan's) or 'basin'
+    hold_while_replanning: bool = True   # the hold law on while re-planning
+
+    def validate(self) -> 'CoreSettings':
+        self.estimator.validate(self.control_period)
+        if not (math.isfinite(self.physics_step) and self.physics_step > 0):
+            raise ValueError(f'estimator.physics_step: must be > 0 s, got '
+                             f'{self.physics_step}')
+        if not (math.isfinite(self.hold_dwell) and 0 <= self.hold_dwell
+                <= 10.0):
+            raise ValueError(f'hold_dwell: must be in [0, 10] s, got '
+                             f'{self.hold_dwell}')
+        if self.hold_region not in HOLD_REGIONS:
+            raise ValueError(f'hold_region: must be one of {HOLD_REGIONS}, '
+                             f'got {self.hold_region!r}')
+        return self
 
 
 @dataclass
@@ -104,6 +128,8 @@ class StateReport:
     t_plan: float
     out: object             # TrackingOutput of the step, or None
     ref: object             # Reference of the step, or None
+    q_est: Optional[np.ndarray] = None   # the estimate the law used
+    dq_est: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -144,12 +170,19 @@ class ActivePlan:
     """A plan ready to track: its laws built and checked against the gains
     (:meth:`ControllerCore.prepare`)."""
 
-    def __init__(self, tracked, robot, gains: TrackingGains):
+    def __init__(self, tracked, robot, gains: TrackingGains,
+                 settings: 'CoreSettings' = None):
         self.robot, self.gains = robot, gains
+        self.settings = settings = settings or CoreSettings()
         self.tracked = tracked
         self.traj = tracked.trajectory
         self.task = make_task_space(tracked.task)
-        self.laws = PlanLaws(robot, tracked, gains)
+        self.basin = None
+        hold = tracked.hold
+        if hold is not None and settings.hold_region == 'basin':
+            self.basin = _basin_of(robot, hold, settings.physics_step)
+        self.laws = PlanLaws(robot, tracked, gains,
+                             dwell=settings.hold_dwell, basin=self.basin)
         self.start_ns: Optional[int] = None     # None: at the next state
         self.radius_task = (PointPolar(self.task.point, ('radius',))
                             if isinstance(self.task, PointPolar)
@@ -160,7 +193,30 @@ class ActivePlan:
 
     def restarted(self) -> 'ActivePlan':
         """The same plan, to be tracked again from its start."""
-        return ActivePlan(self.tracked, self.robot, self.gains)
+        return ActivePlan(self.tracked, self.robot, self.gains,
+                          self.settings)
+
+
+_BASINS = {}
+
+
+def _basin_of(robot, hold, physics_step: float):
+    """The hold's basin (``balance.hold_basin``), computed once per gain."""
+    key = (robot.pattern, hold.gain.tobytes(), hold.position.tobytes(),
+           hold.period, physics_step)
+    if key not in _BASINS:
+        _BASINS.clear()                 # one plan's hold at a time
+        _BASINS[key] = hold_basin(robot, hold.position, hold.gain,
+                                  hold.period, physics_step, directions=32,
+                                  levels=12, horizon=2.0)
+    return _BASINS[key]
+
+
+def reason_detail(plan: ActivePlan) -> str:
+    """When and how far the chain left the hold's region."""
+    laws = plan.laws
+    return (f'left at t = {plan.start_ns * 1e-9 + laws.left_at:.3f} s, '
+            f'deviation {laws.left_deviation:.3g} rad, rad/s')
 
 
 def _entry(method):
@@ -188,9 +244,10 @@ class ControllerCore:
                  replan: ReplanSettings = ReplanSettings(),
                  planner_ready: Callable[[], bool] = lambda: True):
         self.robot = robot
-        self.settings = settings
+        self.settings = settings.validate()
         self.gains = gains
         self.replan_settings = replan.validate()
+        self.estimator = self._make_estimator(settings)
         self.planner_ready = planner_ready
         self.monitor = ReplanMonitor(self.replan_settings)
         self.period_ns = int(round(settings.control_period * 1e9))
@@ -223,6 +280,11 @@ class ControllerCore:
         self.state_stamp = None             # its stamp
         self.next_target_ns = 0
         self.said_no_planner = False
+        self.est_ns: Optional[int] = None   # stamp of the last estimate
+        self.q_est = self.dq_est = None
+        #: s: the law looks this far ahead along the plan (the actuation
+        #: delay: its torque acts then)
+        self.lead = settings.estimator.actuation_delay
         self.refusal: Optional[str] = None  # why the last plan was refused
         self._o: Optional[Output] = None
 
@@ -230,19 +292,36 @@ class ControllerCore:
     def _log(self, level: str, text: str) -> None:
         self._o.logs.append((level, text))
 
+    def _make_estimator(self, settings: CoreSettings):
+        """None where the measurement is used as it is (no filter, no
+        delay): the law then sees exactly the joint state received."""
+        e = settings.estimator
+        if e.kind == 'none' and e.measurement_delay == 0 and \
+                e.actuation_delay == 0:
+            return None
+        return StateEstimator(self.robot, e, settings.control_period,
+                              settings.physics_step)
+
     def reconfigure(self, settings: CoreSettings, gains: TrackingGains,
                     replan: ReplanSettings) -> None:
         """New settings (the control period stays), gains (the plan
         tracked gets its law rebuilt with them, from where it is) and
         re-plan settings (the attempts made so far still count)."""
         replan = replan.validate()
+        settings.validate()
         if self.plan is not None and gains != self.gains:
             self.prepare_check(self.plan.tracked, gains)
             plan = self.plan
-            laws = PlanLaws(self.robot, plan.tracked, gains)
+            laws = PlanLaws(self.robot, plan.tracked, gains,
+                            dwell=plan.laws.dwell, basin=plan.laws.basin)
             laws.left_at, laws.left_deviation = (plan.laws.left_at,
                                                  plan.laws.left_deviation)
             plan.laws, plan.gains = laws, gains
+        if settings.estimator != self.settings.estimator or \
+                settings.physics_step != self.settings.physics_step:
+            self.estimator = self._make_estimator(settings)
+            self.est_ns = None
+            self.lead = settings.estimator.actuation_delay
         self.settings = settings
         self.gains = gains
         self.rank.threshold = gains.rank_threshold
@@ -284,6 +363,8 @@ class ControllerCore:
         """A joint state older than the last answer: the simulator's time
         started again (a restart or a reset)."""
         self.restarts += 1
+        if self.estimator is not None:
+            self.estimator.reset()
         old = self.answered_ns
         self.answered_ns = -1
         self.law_ns = None
@@ -326,7 +407,7 @@ class ControllerCore:
         safe to call off the control loop."""
         gains = self.gains
         self.prepare_check(tracked, gains)
-        return ActivePlan(tracked, self.robot, gains)
+        return ActivePlan(tracked, self.robot, gains, self.settings)
 
     @staticmethod
     def prepare_check(tracked, gains: TrackingGains) -> None:
@@ -471,10 +552,36 @@ class ControllerCore:
             self._command(stamp)     # between control periods: hold
             return
         self.law_ns = stamp
-        t_plan = (stamp - plan.start_ns) * 1e-9
+        est = self.estimator
+        finite = math.isfinite(q.sum()) and math.isfinite(dq.sum())
+        measured = (q, dq)
+        if est is not None and finite:
+            q, dq = self._estimate(stamp, q, dq)
+        try:
+            self._law(plan, stamp, q, dq, t0, finite, measured)
+        finally:
+            if est is not None:
+                est.commanded(self.command)
+
+    def _estimate(self, stamp: int, q, dq):
+        """The estimator's state when this period's command acts; a gap in
+        the control periods (idle, safe, a restart) starts it again."""
+        est = self.estimator
+        if self.est_ns is None or stamp - self.est_ns != self.period_ns:
+            est.reset()
+        self.est_ns = stamp
+        self.q_est, self.dq_est = est.update(q, dq)
+        return self.q_est, self.dq_est
+
+    def _law(self, plan, stamp: int, q, dq, t0, finite: bool,
+             measured) -> None:
+        """The plan's law at the state (q, dq) (the estimate, with an
+        estimator; ``measured``: the joint state received, for the
+        report) and what follows from it."""
+        t_plan = (stamp - plan.start_ns) * 1e-9 + self.lead
         reason = None
         out = None
-        if not (math.isfinite(q.sum()) and math.isfinite(dq.sum())):
+        if not finite:
             reason = ('non-finite joint state', f'q = {q.tolist()}, '
                       f'dq = {dq.tolist()}')
         else:
@@ -488,6 +595,13 @@ class ControllerCore:
                     self.ref = step.ref
                 if phase == LEFT_REGION:
                     reason = self._left_hold_region(plan, stamp, q, dq, step)
+                    if self.pending is not None and out is not None and \
+                            self.settings.hold_while_replanning:
+                        # the hold law stays on until the new plan comes
+                        reason, phase = None, PHASE_BALANCING
+                        self.status = (f'outside the hold region: '
+                                       f'{reason_detail(plan)}; holding '
+                                       f'while re-planning')
                 # (a finite sum proves every entry finite: the cheap test)
                 elif not math.isfinite(sum(out.tau.tolist())) and \
                         not np.isfinite(out.tau).all():
@@ -499,7 +613,7 @@ class ControllerCore:
                               f'{self.rank.grace:g} s')
         self.out = out
         if reason is not None:
-            self._go_safe(*reason, stamp, q, dq, t0)
+            self._go_safe(*reason, stamp, *measured, t0)
             return
         if self.safe_reason is not None:
             self._log('info', f'recovered from "{self.safe_reason}": '
@@ -525,7 +639,7 @@ class ControllerCore:
                 self._log('info', self.status)
         self.command = out.tau
         self._command(stamp)         # first: the simulator waits for it
-        self._report(stamp, q, dq, time.thread_time() - t0, t_plan)
+        self._report(stamp, *measured, time.thread_time() - t0, t_plan)
         self._supervise(stamp, q, dq, out, balancing=mode == BALANCING)
 
     def _left_hold_region(self, plan, stamp, q, dq, step):
@@ -585,7 +699,8 @@ class ControllerCore:
             pending=self.pending is not None, compute=float(compute),
             q=q, dq=dq, effort=self.command,
             plan=plan.tracked if plan is not None else None, t_plan=t_plan,
-            out=self.out, ref=self.ref))
+            out=self.out, ref=self.ref, q_est=self.q_est,
+            dq_est=self.dq_est))
 
     # -- re-planning and the target -----------------------------------------
     def _supervise(self, stamp, q, dq, out, balancing=False) -> None:

@@ -33,9 +33,11 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
+import numba
 import numpy as np
 
-from tspfl_core.chain import ChainParams, chain_params, rk4_steps
+from tspfl_core.chain import (ChainParams, chain_params, rk4_step_into,
+                              rk4_steps)
 from tspfl_core.dynamics import check_state
 from tspfl_core.model import Robot
 from tspfl_core.simulator import period_steps
@@ -295,6 +297,124 @@ def joint_tvlqr(robot, traj: ReferenceTrajectory, period: float,
                      terminal=0.5 * (S + S.T))
 
 
+# --- the hold's basin of attraction -------------------------------------------------
+
+def lyapunov_matrix(A_cl, Q) -> np.ndarray:
+    """P with A_cl' P A_cl - P = -Q (discrete Lyapunov equation, solved as
+    one linear system; A_cl must be stable): x' P x decreases along the
+    closed loop x+ = A_cl x by x' Q x per period."""
+    s = A_cl.shape[0]
+    M = np.kron(A_cl.T, A_cl.T) - np.eye(s * s)
+    P = np.linalg.solve(M, -np.asarray(Q, dtype=float).reshape(-1))
+    P = P.reshape(s, s)
+    return 0.5 * (P + P.T)
+
+
+@numba.njit(cache=True, nogil=True)
+def _hold_rollouts(x0, position, gain, limits, act, dt, substeps, periods,
+                   inertia, beta, ggamma, P, out):
+    """For each row of x0 (k, 2n): the saturated hold law on the chain for
+    ``periods`` control periods (``substeps`` RK4 steps of ``dt`` each);
+    ``out[k]`` = x' P x at the end (inf if it diverged)."""
+    count, width = x0.shape
+    n = width // 2
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    qt, vt, sn, cs, rhs = (np.empty(n), np.empty(n), np.empty(n),
+                           np.empty(n), np.empty(n))
+    L = np.empty((n, n))
+    tau = np.zeros(n)
+    dx = np.empty(width)
+    for r in range(count):
+        q = x0[r, :n].copy()
+        dq = x0[r, n:].copy()
+        for _ in range(periods):
+            for i in range(n):
+                dx[i] = q[i] - position[i]
+                dx[n + i] = dq[i]
+            for a in range(act.shape[0]):
+                u = 0.0
+                for j in range(width):
+                    u -= gain[a, j] * dx[j]
+                lim = limits[a]
+                tau[act[a]] = min(max(u, -lim), lim)
+            for _ in range(substeps):
+                rk4_step_into(q, dq, tau, dt, inertia, beta, ggamma, k1, k2,
+                              k3, k4, qt, vt, sn, cs, L, rhs)
+        v = 0.0
+        for i in range(n):
+            dx[i] = q[i] - position[i]
+            dx[n + i] = dq[i]
+        for i in range(width):
+            for j in range(width):
+                v += dx[i] * P[i, j] * dx[j]
+        out[r] = v if np.isfinite(v) else np.inf
+
+
+@dataclass(frozen=True)
+class Basin:
+    """An estimate of the hold's region of attraction: the level set x' P x
+    <= level (x = [q - position; q']) of the closed loop's Lyapunov
+    function, every sampled state on it brought back by the saturated hold
+    law in simulation (:func:`hold_basin`)."""
+    P: np.ndarray                 # (2n, 2n)
+    level: float
+
+    def value(self, q, dq, position) -> float:
+        """x' P x / level: <= 1 inside."""
+        dx = np.concatenate((np.asarray(q, float) - position,
+                             np.asarray(dq, float)))
+        return float(dx @ self.P @ dx) / self.level
+
+
+def hold_basin(robot, position, gain, period: float, physics_step: float, *,
+               directions: int = 64, levels: int = 16, horizon: float = 3.0,
+               seed: int = 0, settled: float = 1e-3) -> Basin:
+    """The basin of the hold law ``tau = -gain [q - position; q']``
+    (clipped to the torque limits) at the upright ``position``, estimated
+    by sampling (Lyapunov level sets, checked in simulation):
+
+    P solves the closed loop's discrete Lyapunov equation with Q = I (the
+    linearized period map), so V = x' P x falls along the linear loop.
+    ``directions`` random directions are scaled to V = c for ``levels``
+    geometric levels c (1e-6 ... 1e2 times the level at which the
+    linearized torque first reaches a limit), and each state is simulated
+    for ``horizon`` s on the model's own physics with the clipped law. A
+    level is in the basin when every sample at it and below ends with V
+    below ``settled`` times its start; the estimate is the highest such
+    level (ValueError if not even the lowest is)."""
+    p = _params(robot)
+    n, act = p.n, p.actuated
+    position = np.asarray(position, dtype=float)
+    K = np.asarray(gain, dtype=float)
+    A, B = period_map_jacobians(p, position, np.zeros(n), np.zeros(n),
+                                period, physics_step)
+    P = lyapunov_matrix(A - B @ K, np.eye(2 * n))
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(directions, 2 * n))
+    d /= np.sqrt(np.einsum('ki,ij,kj->k', d, P, d))[:, None]   # V(d) = 1
+    # the level at which the linear law first hits a torque limit
+    limits = p.torque_limits
+    Pinv = np.linalg.inv(P)
+    c_sat = min(float(limits[a] ** 2 / (K[a] @ Pinv @ K[a]))
+                for a in range(act.size))
+    cs = c_sat * np.geomspace(1e-6, 1e2, levels)
+    x0 = (d[None, :, :] * np.sqrt(cs)[:, None, None]).reshape(-1, 2 * n)
+    x0[:, :n] += position
+    substeps = period_steps(physics_step, period,
+                            names=('physics_step', 'period'))
+    out = np.empty(x0.shape[0])
+    _hold_rollouts(x0, position, K, np.asarray(limits, float),
+                   np.asarray(act, dtype=np.int64), float(physics_step),
+                   substeps, int(round(horizon / period)), p.inertia, p.beta,
+                   p.ggamma, P, out)
+    ok = (out.reshape(levels, directions) < settled * cs[:, None]).all(1)
+    if not ok[0]:
+        raise ValueError(f'hold_basin: even V = {cs[0]:.3g} is not brought '
+                         f'back in {horizon:g} s')
+    good = int(np.argmin(ok)) if not ok.all() else levels
+    return Basin(P=P, level=float(cs[good - 1]))
+
+
 # --- the laws --------------------------------------------------------------------
 
 def _check_gain(K, l: int, n: int, name: str) -> np.ndarray:
@@ -460,17 +580,25 @@ class PlanLaws:
       (:class:`TorqueFeedbackLaw` with the plan's gains) for
       FEEDBACK_JOINT_TORQUE plans;
     - after it, with a hold: BALANCING with :class:`HoldLaw` for as long as
-      the state stays in the hold's region; the first step outside returns
-      LEFT_REGION (with the hold's output, for the report) and every later
-      one LEFT_REGION without an output, until the plan is replaced;
+      the state stays in the hold's region: the plan's box (every |q_i -
+      q*_i| and |q_i'| within ``hold.region``) or, given a ``basin``, its
+      level set. The chain leaves only after ``dwell`` s (plan time)
+      outside without a break, never on one sample: the step that
+      decides returns LEFT_REGION, and so does every later one until the
+      plan is replaced (latched), still with the hold's output (which the
+      controller may keep applying while it re-plans);
     - after it, without a hold: HOLDING, the same law on the plan's last
       pose at rest (a joint-torque plan with its last gain).
 
     ``step`` raises ValueError where the law does (a non-finite or wrongly
     sized state)."""
 
-    def __init__(self, robot: Robot, tracked, gains=None):
+    def __init__(self, robot: Robot, tracked, gains=None, *,
+                 dwell: float = 0.0, basin: Optional[Basin] = None):
         from tspfl_core.tracking import TrackingGains, TrackingLaw
+        if not (math.isfinite(dwell) and dwell >= 0):
+            raise ValueError(f'hold_dwell: must be finite and >= 0 s, got '
+                             f'{dwell}')
         self.robot = robot
         self.traj = tracked.trajectory
         self.duration = self.traj.duration
@@ -487,6 +615,9 @@ class PlanLaws:
         h = tracked.hold
         self.hold = (None if h is None else
                      HoldLaw(robot, h.position, h.gain, h.region, self.task))
+        self.dwell = float(dwell)
+        self.basin = basin
+        self.outside_since: Optional[float] = None  # plan time, s
         self.left_at: Optional[float] = None     # plan time, s
         self.left_deviation = math.nan
 
@@ -500,13 +631,20 @@ class PlanLaws:
 
     def step(self, t: float, q, dq) -> PlanStep:
         phase = self.phase_at(t)
-        if phase == LEFT_REGION:
-            return PlanStep(phase, None, None, self.left_deviation)
-        if phase != BALANCING:
+        if phase not in (BALANCING, LEFT_REGION):
             ref = self.traj.at(t)
             return PlanStep(phase, self.law(q, dq, ref), ref)
         out, inside, deviation = self.hold(q, dq)
-        if not inside:
-            self.left_at, self.left_deviation = t, deviation
-            phase = LEFT_REGION
+        if phase == LEFT_REGION:
+            return PlanStep(phase, out, None, deviation)
+        if self.basin is not None:
+            inside = self.basin.value(q, dq, self.hold.position) <= 1.0
+        if inside:
+            self.outside_since = None
+        else:
+            if self.outside_since is None:
+                self.outside_since = t
+            if t - self.outside_since >= self.dwell - 1e-12:
+                self.left_at, self.left_deviation = t, deviation
+                phase = LEFT_REGION
         return PlanStep(phase, out, self.hold.reference, deviation)
