@@ -340,12 +340,15 @@ class Actuator:
         s = self.s
         self.queue.append(np.array(tau_cmd, dtype=float))
         cmd = self.queue.popleft()
-        self.target = self.target + s.response * (cmd - self.target)
+        # (k = 1 and no lag pass the command exactly, not to round-off)
+        self.target = (cmd if s.response == 1.0 else
+                       self.target + s.response * (cmd - self.target))
         noise = (self.rng.normal(0.0, s.torque_noise, self.limits.size)
                  if s.torque_noise else 0.0)
         out = np.empty((steps, self.limits.size))
         for k in range(steps):
-            self.motor = self.motor + self.alpha * (self.target - self.motor)
+            self.motor = (self.target if self.alpha == 1.0 else
+                          self.motor + self.alpha * (self.target - self.motor))
             out[k] = self.motor + noise
         out = np.clip(out, -self.limits, self.limits)
         out[:, ~self.active] = 0.0
