@@ -2,8 +2,8 @@
 which command advances the plant in lockstep, stale and future stamps,
 refusals and clips, the lockstep resend and wait report, the realtime
 pacing, catch-up limit and command timeout, the /clock and /markers
-schedule, the /sim/status arithmetic, faults, run-time parameters and
-reset. Wall time is an argument here: every transition is driven by the
+schedule, the /sim/status arithmetic, faults, run-time parameters,
+reset, the imperfect world's configuration and push requests. Wall time is an argument here: every transition is driven by the
 test."""
 
 import math
@@ -12,9 +12,12 @@ import numpy as np
 import pytest
 
 from tspfl_core.model import Robot
+from tspfl_core.perturbation import (ActuatorSettings, Perturbations,
+                                     RandomPushes, SensorSettings)
 from tspfl_core.simulator import REFUSAL_KINDS, CommandError, Simulator
 from tspfl_sim.sim_core import (MAX_CATCH_UP, STATUS_PUSH_PERIOD,
-                                WAIT_REPORT_AFTER, SimConfig, SimCore)
+                                WAIT_REPORT_AFTER, PlantConfig, SimConfig,
+                                SimCore)
 
 ACT = ['joint2', 'joint4', 'joint5']
 P = 2_000_000                   # publish period, ns
@@ -310,3 +313,98 @@ def test_parameters_it_does_not_apply_and_bad_modes(robot):
         core_of(robot, publish_period=0.0015)
     with pytest.raises(ValueError, match='initial state'):
         core_of(robot, initial_position=[0.1, 0.2])
+
+
+# -- imperfect worlds ------------------------------------------------------------
+
+def test_everything_off_is_the_plain_simulator(robot):
+    core = core_of(robot)
+    sim = core.sim
+    assert core.plant is None and sim.sensor is None and sim.actuator is None
+    assert not core.publish_true and core.perturbations == ''
+    s = core.status(100.0)
+    assert (s.perturbation_seed, s.perturbations, s.pushes_applied) == (0, '', 0)
+    assert s.push_impulse == [0.0] * 5 and s.push_torque == [0.0] * 5
+    # a plant given the model's own values is the model
+    same = PlantConfig(mass=list(robot.spec.masses), length=[],
+                       inertia=list(robot.spec.inertias),
+                       viscous_friction=[0.0], motor_inertia=[0.0] * 5)
+    assert core_of(robot, plant=same).plant is None
+
+
+def test_an_imperfect_world_from_the_config(robot):
+    pert = Perturbations(seed=12, sensor=SensorSettings(position_noise=0.01,
+                                                        delay=0.004),
+                         actuator=ActuatorSettings(response=0.5))
+    core = core_of(robot, plant=PlantConfig(mass=[2.5],
+                                            viscous_friction=[0.1]),
+                   perturbations=pert)
+    assert core.plant is not None and core.plant.links.spec.masses == (2.5,) * 5
+    assert core.sim.sensor.lag == 2 and core.publish_true
+    s = core.status(100.0)
+    assert s.perturbation_seed == 12
+    assert s.perturbations == ('plant: mass 2.5 kg, viscous friction 0.1 N m '
+                               's/rad; sensor: position noise 0.01 rad, delay '
+                               '0.004 s; actuator: response 0.5')
+    # the measured state is not the true one
+    for k in range(5):
+        assert core.on_command(ACT, [0.5, 0.0, 0.0], k * P, 100.0).stepped
+    assert not np.array_equal(core.sim.measured[0], core.sim.q)
+    # random pushes alone also publish the true state
+    r = RandomPushes(count=2, amplitude_min=0.1, amplitude_max=0.2)
+    assert core_of(robot, perturbations=Perturbations(random_pushes=r)
+                   ).publish_true
+
+
+@pytest.mark.parametrize('config, words', [
+    (dict(plant=PlantConfig(mass=[1.0, 2.0])), 'plant.mass'),
+    (dict(plant=PlantConfig(coulomb_friction=[-0.1])), 'plant.coulomb_friction'),
+    (dict(plant=PlantConfig(coulomb_velocity=0.0)), 'plant.coulomb_velocity'),
+    (dict(perturbations=Perturbations(sensor=SensorSettings(delay=0.003))),
+     'sensor.delay: 0.003 s is not a whole multiple of the publish period'),
+    (dict(perturbations=Perturbations(actuator=ActuatorSettings(
+        response=0.0))), 'actuator.response'),
+    (dict(perturbations=Perturbations(random_pushes=RandomPushes(
+        joints=(7,)))), 'pushes.random_joints'),
+])
+def test_bad_perturbations_are_refused_at_start_by_name(robot, config, words):
+    with pytest.raises(ValueError, match=words):
+        core_of(robot, **config)
+
+
+def test_push_requests(robot):
+    core = core_of(robot)
+    for k in range(5):
+        core.on_command(ACT, [0.0] * 3, k * P, 100.0)
+    now = core.sim.time                          # 0.01 s
+    for args, field in [(('wrist', 1.0, 0.1, 0.0, ''), 'joint'),
+                        (('joint1', math.nan, 0.1, 0.0, ''), 'torque'),
+                        (('joint1', 2000.0, 0.1, 0.0, ''), 'torque'),
+                        (('joint1', 1.0, 0.0, 0.0, ''), 'duration'),
+                        (('joint1', 1.0, -1.0, 0.0, ''), 'duration'),
+                        (('joint1', 1.0, math.inf, 0.0, ''), 'duration'),
+                        (('joint1', 1.0, 0.1, math.nan, ''), 'start_time'),
+                        (('joint1', 1.0, 0.1, 0.0, 'square'), 'shape')]:
+        with pytest.raises(ValueError, match=f'^{field}: '):
+            core.push(*args)
+    assert not core.sim.pushes.pending and not core.publish_true
+    # now (start <= 0 or past), later, and a Gaussian moved to begin now
+    assert core.push('joint1', 0.5, 0.004, 0.0, '').start == now
+    assert core.push('joint3', -1.0, 0.002, 0.002, 'rectangle').start == now
+    assert core.push('joint1', 0.5, 0.004, 0.02, '').start == 0.02
+    g = core.push('joint2', 2.0, 0.001, now + 0.001, 'gaussian')
+    assert g.start == pytest.approx(now + 0.005) and g.shape == 'gaussian'
+    assert core.publish_true and core.perturbations_text() == \
+        '4 pushes requested'
+    core.on_command(ACT, [0.0] * 3, core.sim.time_ns, 100.0)
+    s = core.status(100.0)
+    assert s.pushes_applied == 3 and s.push_torque[0] == 0.5
+    assert s.push_torque[2] == -1.0
+    for _ in range(20):
+        core.on_command(ACT, [0.0] * 3, core.sim.time_ns, 100.0)
+    s = core.status(100.0)
+    assert s.pushes_applied == 4 and s.push_torque == [0.0] * 5
+    np.testing.assert_allclose(
+        s.push_impulse, [0.5 * 0.008, 2.0 * 0.001 * math.sqrt(2 * math.pi),
+                         -0.002, 0.0, 0.0], rtol=1e-5)
+    assert s.effort == [0.0] * 5                 # the motors did nothing

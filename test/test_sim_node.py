@@ -183,3 +183,109 @@ def test_bad_parameters_are_refused_at_start(launch):
                                    'initial_position:=[0.1, 0.2]'), name='sim2')
     assert sim.wait(timeout=60) == 2
     assert 'initial state' in sim.output(), sim.output()
+
+
+def test_an_imperfect_robot_measured_true_and_pushed(launch, probe):
+    """Sensor noise and delay: /joint_states is the true state of 2 periods
+    ago plus noise of the configured spread, the true state on
+    /sim/true_joint_states with the same stamps; a push asked on /sim/push
+    shows in the true effort and on /sim/status; a bad one is refused by
+    field and the simulator runs on."""
+    import numpy as np
+    from sensor_msgs.msg import JointState
+    from tspfl_msgs.msg import SimulatorStatus
+    from tspfl_msgs.srv import ApplyPush
+    js = probe.record('/joint_states', JointState, depth=5000)
+    true = probe.record('/sim/true_joint_states', JointState, depth=5000)
+    status = probe.record('/sim/status', SimulatorStatus)
+    sim = launch.command(node_argv(
+        'tspfl_sim', 'sim_node', 'sim', 'status_period:=0.1',
+        'initial_velocity:=[1.0, 0.0, -1.0, 0.0, 0.5]',
+        'perturbation.seed:=3', 'sensor.position_noise:=0.01',
+        'sensor.velocity_noise:=0.1', 'sensor.delay:=0.004'), name='sim')
+    probe.wait_for(lambda: js and true, 60, 'the first /joint_states and '
+                   '/sim/true_joint_states', on_timeout=sim.describe)
+    pub = probe.publisher('/effort_command', JointState)
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, 30, 'the sim subscribing')
+
+    def newest(box):
+        return max(ns(m.header.stamp) for m in box) if box else -1
+
+    def step(periods):
+        for _ in range(periods):
+            t = newest(js)
+            pub.publish(command(ACT, [0.0] * 4, t))
+            probe.wait_for(lambda: newest(js) > t and newest(true) > t, 20,
+                           f'the state after {t} ns', on_timeout=sim.describe)
+
+    step(400)
+
+    def by_stamp(box):
+        return {ns(m.header.stamp): m for m in box}
+    measured, truth = by_stamp(js), by_stamp(true)
+    assert set(measured) == set(truth)
+    stamps = sorted(measured)[2:]
+    dq = np.array([measured[t].position for t in stamps]) - \
+        np.array([truth[t - 4_000_000].position for t in stamps])
+    dv = np.array([measured[t].velocity for t in stamps]) - \
+        np.array([truth[t - 4_000_000].velocity for t in stamps])
+    assert abs(dq.mean()) < 0.002 and 0.009 < dq.std() < 0.011
+    assert abs(dv.mean()) < 0.02 and 0.09 < dv.std() < 0.11
+    assert all(list(measured[t].effort) == list(truth[t].effort) == [0.0] * 5
+               for t in stamps)
+    probe.wait_for(lambda: status and status[-1].perturbations, 20, '/sim/status')
+    s = status[-1]
+    assert s.perturbation_seed == 3 and s.pushes_applied == 0
+    assert s.perturbations == ('sensor: position noise 0.01 rad, velocity noise '
+                               '0.1 rad/s, delay 0.004 s')
+
+    now = newest(js)
+    resp = probe.call(ApplyPush, '/sim/push', ApplyPush.Request(
+        joint='joint1', torque=0.5, duration=0.01, start_time=0.0, shape=''))
+    assert resp.success and resp.start_time == pytest.approx(now * 1e-9), resp.message
+    for req, field in [(ApplyPush.Request(joint='wrist', torque=1.0, duration=0.1),
+                        'joint'),
+                       (ApplyPush.Request(joint='joint2', torque=math.nan,
+                                          duration=0.1), 'torque'),
+                       (ApplyPush.Request(joint='joint2', torque=1.0,
+                                          duration=0.0), 'duration'),
+                       (ApplyPush.Request(joint='joint2', torque=1.0, duration=0.1,
+                                          shape='triangle'), 'shape')]:
+        bad = probe.call(ApplyPush, '/sim/push', req)
+        assert not bad.success and bad.message.startswith(f'refused: {field}:'), \
+            bad.message
+    step(10)
+    pushed = [m for t, m in sorted(by_stamp(true).items()) if t > now]
+    assert [m.effort[0] for m in pushed[:5]] == [0.5] * 5
+    assert pushed[5].effort[0] == 0.0 and list(pushed[5].effort) == [0.0] * 5
+    probe.wait_for(lambda: status[-1].pushes_applied == 1, 20, 'the push on /sim/status')
+    s = status[-1]
+    assert s.push_impulse[0] == pytest.approx(0.005, abs=1e-12)
+    assert list(s.push_impulse[1:]) == [0.0] * 4
+    assert list(s.push_torque) == [0.0] * 5 and '1 pushes requested' in s.perturbations
+    assert sim.is_running(), sim.describe()
+    assert sim.stop() == 0, sim.describe()
+
+
+def test_the_true_state_is_not_published_when_nothing_is_imperfect(launch, probe):
+    from sensor_msgs.msg import JointState
+    js = probe.record('/joint_states', JointState)
+    true = probe.record('/sim/true_joint_states', JointState)
+    sim = launch.command(node_argv('tspfl_sim', 'sim_node', 'sim',
+                                   'lockstep.resend_period:=0.05'), name='sim')
+    probe.wait_for(lambda: js.received > 5, 60, 'resent /joint_states',
+                   on_timeout=sim.describe)
+    assert true.received == 0
+    assert sim.stop() == 0, sim.describe()
+
+
+@pytest.mark.parametrize('param, words', [
+    ('sensor.delay:=0.003', 'sensor.delay: 0.003 s is not a whole multiple'),
+    ('actuator.response:=0.0', 'actuator.response'),
+    ("sensor.velocity_source:=guess", 'sensor.velocity_source'),
+    ('plant.mass:=[1.0, 2.0]', 'plant.mass'),
+])
+def test_a_bad_perturbation_parameter_is_refused_at_start(launch, param, words):
+    sim = launch.command(node_argv('tspfl_sim', 'sim_node', 'sim', param), name='sim')
+    assert sim.wait(timeout=60) == 2, sim.output()
+    assert words in sim.output(), sim.output()

@@ -4,6 +4,7 @@ through the SetParameters service of a real process (read-only refused by
 name, out of range refused, an applied one taking effect), and the node's
 net for unexpected errors in a callback."""
 
+import numpy as np
 import pytest
 
 from conftest import REPO, VENV
@@ -63,11 +64,44 @@ def test_parameter_overrides_are_taken(node_of):
     assert node.sim.q.tolist() == [0.3, 0.0, 0.0, 0.0, 0.0]
 
 
+def test_the_imperfect_world_from_parameters(node_of):
+    plain = node_of()
+    assert plain.core.plant is None and not plain.core.publish_true
+    assert plain.sim.sensor is None and plain.sim.actuator is None
+    node = node_of(perturbation__seed=4, plant__mass=[2.5],
+                   plant__coulomb_friction=[0.0, 0.1, 0.1, 0.1, 0.1],
+                   plant__motor_inertia=[0.001],
+                   sensor__encoder_counts=4096,
+                   sensor__velocity_source='differentiated',
+                   sensor__delay=0.004, actuator__time_constant=0.01,
+                   actuator__delay=0.002, pushes__random_count=3,
+                   pushes__random_amplitude_max=0.5,
+                   pushes__random_joints=[0, 2])
+    core = node.core
+    assert core.plant.links.spec.masses == (2.5,) * 5
+    assert core.plant.coulomb.tolist() == [0.0, 0.1, 0.1, 0.1, 0.1]
+    assert core.plant.motor.tolist() == (0.001 * np.eye(5)).tolist()
+    assert core.sim.sensor.lag == 2 and core.sim.actuator.lag == 1
+    assert core.sim.perturbations.seed == 4
+    assert {p.joint for p in core.sim.pushes.pending} <= {0, 2}
+    assert len(core.sim.pushes.pending) == 3 and core.publish_true
+    assert 'encoder 4096 counts/turn' in core.perturbations
+
+
 @pytest.mark.parametrize('name, value, words', [
     ('mode', 'fast', "mode: must be one of ['lockstep', 'realtime']"),
     ('realtime.real_time_factor', 0.0, 'realtime.real_time_factor'),
     ('status_period', -1.0, 'status_period'),
     ('publish_period', 0.0015, 'publish_period'),
+    ('plant.mass', [1.0, 2.0], 'plant.mass'),
+    ('plant.viscous_friction', [-0.1], 'plant.viscous_friction'),
+    ('sensor.velocity_source', 'guess', 'sensor.velocity_source'),
+    ('sensor.position_noise', 2.0, 'sensor.position_noise'),
+    ('sensor.encoder_counts', 2, 'sensor.encoder_counts'),
+    ('sensor.delay', 0.003, 'sensor.delay'),
+    ('actuator.response', 0.0, 'actuator.response'),
+    ('pushes.random_joints', [9], 'pushes.random_joints'),
+    ('pushes.random_width_min', 0.0, 'pushes.random_width_min'),
 ])
 def test_bad_values_are_refused_at_start_by_name(node_of, name, value, words):
     with pytest.raises(ValueError, match=words.replace('[', r'\[')
