@@ -13,8 +13,9 @@ with :class:`tspfl_recording.bag_writer.BagWriter` as ``DIR/metadata.yaml`` +
   its message info, system clock, ns since the epoch), kept non-decreasing
   per topic; publish_time: the message's own stamp (read from the CDR bytes
   at offset 4) when its type starts with ``std_msgs/Header`` or
-  ``builtin_interfaces/Time`` (/joint_states, /effort_command, /clock,
-  /plan, /controller_state, /sim/status, /task_target: sim time), else the
+  ``builtin_interfaces/Time`` (/joint_states, /sim/true_joint_states,
+  /effort_command, /clock, /plan, /controller_state, /sim/status,
+  /task_target: sim time), else the
   receive time (/robot_description, /markers).
 - QoS: each subscription is compatible with the suite's publishers
   (reliable; transient-local, so late-joining, for /plan and
@@ -71,6 +72,8 @@ from tspfl_ros.spinning import spin_until_shutdown
 #: topic -> (type, durability) of every topic of the suite
 SUITE_TOPICS = {
     '/joint_states': ('sensor_msgs/msg/JointState', 'volatile'),
+    # (the simulator sends it only when its robot is imperfect)
+    '/sim/true_joint_states': ('sensor_msgs/msg/JointState', 'volatile'),
     '/clock': ('rosgraph_msgs/msg/Clock', 'volatile'),
     '/robot_description': ('std_msgs/msg/String', 'transient_local'),
     '/markers': ('visualization_msgs/msg/MarkerArray', 'volatile'),

@@ -17,18 +17,24 @@ tracking error the controller reported (/controller_state); and checks of
 the recorded /joint_states that need nothing but the model: the passive
 effort exactly 0 on every sample, |effort| within the limits, and the
 dynamics consistent (each sample integrated with the recorded effort held
-to the next one, Pinocchio's RK4 at 1 ms, against the next sample).
+to the next one, Pinocchio's RK4 at 1 ms, against the next sample). When
+the bag also holds the simulator's true state (/sim/true_joint_states: its
+robot was imperfect, /joint_states is what its sensors measured), the RMS
+and largest difference between the measured and the true positions and
+velocities at the stamps both have.
 Writes to DIR (default: ``<first bag>_review`` next to it):
 
 - ``theta_com.png``: theta_com over time, every bag overlaid (the paper's
-  Fig. 4);
+  Fig. 4); the true one dashed where the bag has it;
 - ``task_tracking.png``: desired against actual task coordinates and the
   error, from /controller_state (Fig. 2);
 - ``torques.png``: the torque applied per actuated joint (/joint_states
-  effort) and commanded (/effort_command), with the limits;
+  effort) and commanded (/effort_command), with the limits, and the true
+  joint torque (motor and push) where the bag has it;
 - ``poses.png``: a strip of poses of the chain over the run (Fig. 6);
 - ``upright_deviation.png``: max over links of |theta_i - pi| over time (log
-  scale), with the plan's end and the arrival upright marked;
+  scale), with the plan's end and the arrival upright marked (and the true
+  state's, dashed, where the bag has it);
 - ``swing_up.gif``: the motion, animated (Pillow);
 - ``summary.txt`` and ``summary.json``: the printed summary.
 
@@ -71,6 +77,7 @@ from tspfl_recording.bag_reader import Bag, BagReadError, read_bag
 from tspfl_ros.stamps import seconds_of
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+TRUE_JOINT_STATES = '/sim/true_joint_states'
 CONTROLLER_STATE = 'tspfl_msgs/msg/ControllerState'
 PLAN = 'tspfl_msgs/msg/SwingUpPlan'
 STRING = 'std_msgs/msg/String'
@@ -112,6 +119,12 @@ class Run:
     repeated: int = 0                # joint states dropped as a repeated stamp
     plan_end: Optional[float] = None         # s, end of the last plan tracked
     balancing_start: Optional[float] = None  # s, first MODE_BALANCING report
+    # the simulator's true state (/sim/true_joint_states), when recorded
+    true_t: Optional[np.ndarray] = None      # (k3,) s, from t0
+    true_q: Optional[np.ndarray] = None      # (k3, n) rad
+    true_dq: Optional[np.ndarray] = None     # (k3, n) rad/s
+    true_effort: Optional[np.ndarray] = None  # (k3, n) N m, motor + push
+    true_theta: Optional[np.ndarray] = None  # (k3,) rad, theta_com
 
 
 # -- loading --------------------------------------------------------------------
@@ -196,35 +209,8 @@ def load_run(path, args) -> Run:
             plans += [m for _, m in t.messages]
     robot, robot_source = _robot(bag, args, plans, warnings)
 
-    # joint states: sorted by stamp, one per stamp (lockstep resends repeat one)
-    stamps = np.array([seconds_of(m.header.stamp) for _, m in msgs])
-    use_stamps = bool(np.any(stamps != 0.0))
-    if not use_stamps:
-        warnings.append(f'{topic}: header stamps are zero: receive time used')
-        stamps = np.array([ns * 1e-9 for ns, _ in msgs])
-    names = list(msgs[0][1].name)
-    n = len(msgs[0][1].position)
-    keep, seen = [], set()
-    for i in np.argsort(stamps, kind='stable'):
-        m = msgs[i][1]
-        if stamps[i] in seen or len(m.position) != n:
-            continue
-        seen.add(stamps[i])
-        keep.append(i)
-    repeated = len(msgs) - len(keep)     # lockstep resends, or size changes
-    q = np.array([list(msgs[i][1].position) for i in keep], float)
-    dq = np.array([list(msgs[i][1].velocity) or [np.nan] * n for i in keep],
-                  float)
-    effort = np.array([list(msgs[i][1].effort) or [np.nan] * n
-                       for i in keep], float)
-    t_abs = stamps[keep]
-    if robot is not None:
-        idx = _order(names, robot.joint_names, warnings, topic)
-        q, dq, effort = q[:, idx], dq[:, idx], effort[:, idx]
-        names = list(robot.joint_names)
-        if q.shape[1] != robot.n:
-            raise ReviewError(f'{topic}: {q.shape[1]} joints, the model has '
-                              f'{robot.n}')
+    t_abs, q, dq, effort, names, repeated, use_stamps = _joint_series(
+        msgs, topic, robot, warnings)
 
     # controller state
     cs, cs_names, cs_units = {}, [], []
@@ -291,7 +277,80 @@ def load_run(path, args) -> Run:
 
     if robot is not None:
         run.theta, run.r = com_polar(robot, q, np.nan_to_num(dq))
+
+    # the simulator's true state, beside the measured one
+    true = bag.topics.get(TRUE_JOINT_STATES)
+    if topic != TRUE_JOINT_STATES and true is not None and true.messages:
+        try:
+            tt, tq, tdq, te, tnames, _, _ = _joint_series(
+                true.messages, TRUE_JOINT_STATES, robot, warnings)
+        except ReviewError as exc:
+            warnings.append(f'{TRUE_JOINT_STATES} left out: {exc}')
+        else:
+            if tnames != names:
+                warnings.append(f'{TRUE_JOINT_STATES} left out: joints '
+                                f'{tnames}, {topic} has {names}')
+            else:
+                run.true_t, run.true_q, run.true_dq = tt - t0, tq, tdq
+                run.true_effort = te
+                if robot is not None:
+                    run.true_theta, _ = com_polar(robot, tq,
+                                                  np.nan_to_num(tdq))
     return run
+
+
+def _joint_series(msgs, topic, robot, warnings):
+    """JointState messages as (t, q, dq, effort, names, repeated,
+    use_stamps): sorted by stamp, one per stamp (lockstep resends repeat
+    one), in the model's joint order when there is a model."""
+    stamps = np.array([seconds_of(m.header.stamp) for _, m in msgs])
+    use_stamps = bool(np.any(stamps != 0.0))
+    if not use_stamps:
+        warnings.append(f'{topic}: header stamps are zero: receive time used')
+        stamps = np.array([ns * 1e-9 for ns, _ in msgs])
+    names = list(msgs[0][1].name)
+    n = len(msgs[0][1].position)
+    keep, seen = [], set()
+    for i in np.argsort(stamps, kind='stable'):
+        m = msgs[i][1]
+        if stamps[i] in seen or len(m.position) != n:
+            continue
+        seen.add(stamps[i])
+        keep.append(i)
+    repeated = len(msgs) - len(keep)     # lockstep resends, or size changes
+    q = np.array([list(msgs[i][1].position) for i in keep], float)
+    dq = np.array([list(msgs[i][1].velocity) or [np.nan] * n for i in keep],
+                  float)
+    effort = np.array([list(msgs[i][1].effort) or [np.nan] * n
+                       for i in keep], float)
+    t_abs = stamps[keep]
+    if robot is not None:
+        idx = _order(names, robot.joint_names, warnings, topic)
+        q, dq, effort = q[:, idx], dq[:, idx], effort[:, idx]
+        names = list(robot.joint_names)
+        if q.shape[1] != robot.n:
+            raise ReviewError(f'{topic}: {q.shape[1]} joints, the model has '
+                              f'{robot.n}')
+    return t_abs, q, dq, effort, names, repeated, use_stamps
+
+
+def measured_vs_true(run: Run) -> Optional[dict]:
+    """The measured (/joint_states) against the true joint states at the
+    stamps both have: RMS and largest |difference| over every joint and
+    sample, positions (rad) and velocities (rad/s); None without a true
+    state."""
+    if run.true_t is None:
+        return None
+    common, i, j = np.intersect1d(np.round(run.t, 9), np.round(run.true_t, 9),
+                                  return_indices=True)
+    out = {'topic': TRUE_JOINT_STATES, 'samples': int(common.size)}
+    for key, a, b in (('position', run.q, run.true_q),
+                      ('velocity', run.dq, run.true_dq)):
+        d = a[i] - b[j]
+        ok = common.size and np.all(np.isfinite(d))
+        out[f'{key}_rms'] = float(np.sqrt(np.mean(d * d))) if ok else None
+        out[f'{key}_max'] = float(np.max(np.abs(d))) if ok else None
+    return out
 
 
 def _bag_name(path: Path) -> str:
@@ -370,6 +429,7 @@ def summarize(run: Run, tolerance: float) -> dict:
     s['balance'] = metrics.balance().to_dict()
     s['balance']['balancing_start'] = run.balancing_start
     s['checks'] = check_joint_states(run)
+    s['measured_vs_true'] = measured_vs_true(run)
     # tracking error as the controller reported it
     if run.cs:
         mode = run.cs['mode']
@@ -512,6 +572,13 @@ def format_summary(s: dict) -> str:
             L.append(f'  the controller balanced (MODE_BALANCING) from t = '
                      f'{bal:.3f} s')
     L += format_checks(s.get('checks'))
+    mt = s.get('measured_vs_true')
+    if mt:
+        L.append(f'measured vs true ({mt["topic"]}, {mt["samples"]} common '
+                 f'stamps): position RMS {_f(mt["position_rms"], "{:.3g}")}'
+                 f' rad, max {_f(mt["position_max"], "{:.3g}")} rad; '
+                 f'velocity RMS {_f(mt["velocity_rms"], "{:.3g}")} rad/s, '
+                 f'max {_f(mt["velocity_max"], "{:.3g}")} rad/s')
     tr = s['tracking']
     if tr:
         L.append('RMS tracking error (y_d - y, /controller_state, while '
@@ -588,7 +655,10 @@ def fig_theta_com(runs: List[Run], path: Path, tolerance: float) -> bool:
     for r in runs:
         y = np.unwrap(r.theta)
         lo, hi = min(lo, y.min()), max(hi, y.max())
-        ax.plot(r.t, y, lw=1.3, label=r.name)
+        line, = ax.plot(r.t, y, lw=1.3, label=r.name)
+        if r.true_theta is not None:
+            ax.plot(r.true_t, np.unwrap(r.true_theta), '--', lw=1.0,
+                    color=line.get_color(), label=f'{r.name} (true)')
     # upright is every odd multiple of pi on the unwrapped angle
     for k in range(int(np.floor((lo / np.pi - 1) / 2)),
                    int(np.ceil((hi / np.pi + 1) / 2)) + 1):
@@ -657,6 +727,9 @@ def fig_torques(run: Run, path: Path) -> bool:
         if run.cmd is not None:
             ax.plot(run.cmd_t, run.cmd[:, j], 'C1', lw=0.6, alpha=0.7,
                     label='commanded (/effort_command)')
+        if run.true_effort is not None:
+            ax.plot(run.true_t, run.true_effort[:, j], 'C2--', lw=0.8,
+                    label=f'true, motor + push ({TRUE_JOINT_STATES})')
         if run.torque_limits is not None and run.torque_limits[j] > 0:
             for k in (-1, 1):
                 ax.axhline(k * run.torque_limits[j], color='r', ls='--',
@@ -681,6 +754,10 @@ def fig_upright(run: Run, path: Path) -> bool:
     fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=100)
     ax.semilogy(run.t, np.maximum(dev, 1e-16), 'C0', lw=1.0,
                 label=r'max$_i$ $|\theta_i - \pi|$')
+    if run.true_q is not None:
+        ax.semilogy(run.true_t, np.maximum(upright_deviation(run.true_q),
+                                           1e-16), 'C1--', lw=0.8,
+                    label='true state')
     ax.axhline(m.tolerance, color='g', ls='--', lw=0.8,
                label=f'{m.tolerance:g} rad')
     if run.plan_end is not None:
