@@ -48,7 +48,7 @@ SKIPPED = {'use_sim_time', 'start_type_description_service'}
 #: units a description may start with, longest first
 UNITS = sorted([
     's of sim time', 's of wall time', 's', 'rad/s^2 and m/s^2', 'rad and rad/s',
-    'rad/s', 'rad', 'm/s^2', 'm', 'kg m^2', 'kg', 'N m', '1/s^2', '1/s',
+    'rad/s', 'rad', 'm/s^2', 'm', 'kg m^2', 'kg', 'N m s/rad', 'N m', '1/s^2', '1/s',
     's^2/rad^2', '1/rad^2', '1/(N m)^2', 'bytes', 'messages', 'units of Jbar',
 ], key=len, reverse=True)
 
