@@ -38,6 +38,8 @@ def _python_kernel(name: str, namespace: dict):
 _NAMESPACE = dict(vars(chain))
 _NAMESPACE['np'] = _CasadiMath
 _NAMESPACE['absolute_into'] = _python_kernel('absolute_into', _NAMESPACE)
+_NAMESPACE['cholesky_solve_into'] = _python_kernel('cholesky_solve_into',
+                                                   _NAMESPACE)
 _ACCEL = _python_kernel('accel', _NAMESPACE)
 
 
