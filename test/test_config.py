@@ -10,6 +10,8 @@ import yaml
 from conftest import REPO
 
 CONFIGS = sorted((REPO / 'config').glob('*.yaml'))
+#: files named by their robot: its pattern (the RealAIGym robots)
+NAMED = {'acrobot': 'PA', 'pendubot': 'AP'}
 NODES = {
     'sim': ('tspfl_sim.sim_node', 'SimNode'),
     'controller': ('tspfl_controller.controller_node', 'ControllerNode'),
@@ -42,10 +44,12 @@ def test_one_config_per_robot():
         # only what differs from the defaults: a section may be left out
         assert {'/**', 'planner', 'sim'} <= set(cfg) <= {'/**', *NODES}, path.name
         shared = cfg['/**']['ros__parameters']
-        assert shared['robot.pattern'] == path.stem.upper()
+        # a file is named by its pattern, or by its robot's name
+        pattern = NAMED.get(path.stem, path.stem.upper())
+        assert shared['robot.pattern'] == pattern
         assert shared['use_sim_time'] is True
         assert cfg['sim']['ros__parameters']['use_sim_time'] is False
-        n = len(path.stem)
+        n = len(pattern)
         sim = cfg['sim']['ros__parameters']
         assert len(sim['initial_position']) == n == len(sim['initial_velocity'])
 
