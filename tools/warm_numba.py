@@ -5,7 +5,8 @@ or on its first request. Run by tools/setup.sh (step 'numba').
 It runs what the nodes run, with the argument types they run it with: the
 planner's warm-up and one small plan of the Acrobot (search, plan output,
 segment check, feedback design, closed-loop check with the controller's
-tracking law on the simulator's physics), and the simulator's physics.
+tracking law on the simulator's physics), the simulator's physics and
+its imperfect plant, the controller's Kalman filter and hold basin.
 The kernels do not depend on the robot's size: one robot is enough.
 """
 
@@ -34,6 +35,16 @@ def main() -> int:
     kernels.warm_up(kernels.chain_params(robot))
     Simulator(robot, 1e-3).advance(np.zeros(robot.n), 2)
     z = np.zeros(robot.n)
+    # an imperfect plant, the controller's Kalman filter and its hold basin
+    from tspfl_core.balance import HoldBasin, upright_hold_gain
+    from tspfl_core.estimation import EstimatorSettings, StateEstimator
+    from tspfl_core.plant import Plant
+    Plant.make(robot, viscous=0.01).steps(z, z, z, 1e-3)
+    StateEstimator(robot, EstimatorSettings(kind='ekf'), 2e-3,
+                   1e-3).update(z, z)
+    upright = np.array([np.pi, 0.0])
+    HoldBasin(robot, upright, upright_hold_gain(robot, upright, 2e-3,
+                                                1e-3)[0], 2e-3, 1e-3)
     opts = SearchOptions(task='theta_com', action_half_width=(1.5,),
                          depth_limit=200, max_time=300.0,
                          goal=GoalSpec(level=1))

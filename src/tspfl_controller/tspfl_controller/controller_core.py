@@ -53,8 +53,8 @@ import numpy as np
 from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
                                           ReplanSettings, target_point)
 from tspfl_core.balance import (BALANCING as PHASE_BALANCING, LEFT_REGION,
-                                TRACKING as PHASE_TRACKING, PlanLaws,
-                                hold_basin)
+                                TRACKING as PHASE_TRACKING, HoldBasin,
+                                PlanLaws)
 from tspfl_core.estimation import EstimatorSettings, StateEstimator
 from tspfl_core.task_space import PointPolar, make_task_space
 from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, shifted_by_turns,
@@ -67,7 +67,7 @@ MODE_NAMES = {IDLE: 'idle', TRACKING: 'tracking', HOLDING: 'holding',
               SAFE: 'safe zero', BALANCING: 'balancing'}
 
 #: how the hold's region is judged: the plan's box, or the estimated basin
-HOLD_REGIONS = ('box', 'basin')
+HOLD_REGIONS = ('basin', 'box')
 
 #: rad and rad/s: a restarted simulator's state within this of a plan's
 #: first point (every joint) tracks the plan again from its start
@@ -93,7 +93,7 @@ class CoreSettings:
     estimator: EstimatorSettings = EstimatorSettings()
     physics_step: float = 0.001          # s, the estimator's model step
     hold_dwell: float = 0.02             # s outside before leaving the hold
-    hold_region: str = 'box'             # 'box' (the plan's) or 'basin'
+    hold_region: str = 'basin'           # 'basin' or 'box' (the plan's)
     hold_while_replanning: bool = True   # the hold law on while re-planning
 
     def validate(self) -> 'CoreSettings':
@@ -179,8 +179,13 @@ class ActivePlan:
         self.task = make_task_space(tracked.task)
         self.basin = None
         hold = tracked.hold
+        self.basin_problem = None
         if hold is not None and settings.hold_region == 'basin':
-            self.basin = _basin_of(robot, hold, settings.physics_step)
+            try:
+                self.basin = HoldBasin(robot, hold.position, hold.gain,
+                                       hold.period, settings.physics_step)
+            except ValueError as exc:     # the plan's region instead
+                self.basin_problem = str(exc)
         self.laws = PlanLaws(robot, tracked, gains,
                              dwell=settings.hold_dwell, basin=self.basin)
         self.start_ns: Optional[int] = None     # None: at the next state
@@ -195,21 +200,6 @@ class ActivePlan:
         """The same plan, to be tracked again from its start."""
         return ActivePlan(self.tracked, self.robot, self.gains,
                           self.settings)
-
-
-_BASINS = {}
-
-
-def _basin_of(robot, hold, physics_step: float):
-    """The hold's basin (``balance.hold_basin``), computed once per gain."""
-    key = (robot.pattern, hold.gain.tobytes(), hold.position.tobytes(),
-           hold.period, physics_step)
-    if key not in _BASINS:
-        _BASINS.clear()                 # one plan's hold at a time
-        _BASINS[key] = hold_basin(robot, hold.position, hold.gain,
-                                  hold.period, physics_step, directions=32,
-                                  levels=12, horizon=2.0)
-    return _BASINS[key]
 
 
 def reason_detail(plan: ActivePlan) -> str:
@@ -317,6 +307,8 @@ class ControllerCore:
             laws.left_at, laws.left_deviation = (plan.laws.left_at,
                                                  plan.laws.left_deviation)
             plan.laws, plan.gains = laws, gains
+        if self.plan is not None:
+            self.plan.laws.dwell = settings.hold_dwell
         if settings.estimator != self.settings.estimator or \
                 settings.physics_step != self.settings.physics_step:
             self.estimator = self._make_estimator(settings)
@@ -483,6 +475,11 @@ class ControllerCore:
                           f'controller runs at {self.period_ns * 1e-6:g} ms: '
                           f'using them anyway (each held for its own period);'
                           f" set the planner's verify.control_period to match")
+        if active.basin_problem is not None:
+            self._log('warning', f'{active.basin_problem}: judging the hold '
+                                 f"by the plan's region "
+                                 f'({tracked.hold.region:g} rad, rad/s) '
+                                 f'instead')
         start = active.start_ns
         self._log('info', f'{self.status}: seed {tracked.seed}, goal level '
                           f'{tracked.goal_level}, task {tracked.task}, '

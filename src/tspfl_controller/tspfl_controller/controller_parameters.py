@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from typing import Any, Dict
 
-from tspfl_controller.controller_core import CoreSettings
+from tspfl_controller.controller_core import HOLD_REGIONS, CoreSettings
+from tspfl_core.estimation import ESTIMATORS, EstimatorSettings
 from tspfl_controller.plan_relay import PARAM as RELAY_PARAM
 from tspfl_controller.supervision import ReplanSettings
 from tspfl_core.tracking import TrackingGains
@@ -19,6 +20,8 @@ from tspfl_ros.parameters import Param
 
 _G = TrackingGains()
 _R = ReplanSettings()
+_E = EstimatorSettings()
+_C = CoreSettings()
 
 PARAMETERS = [
     Param('control_period', 0.002,
@@ -89,6 +92,49 @@ PARAMETERS = [
           'answer', low=1e-3, high=1e6, read_only=False),
     Param('replan.service', '/plan_swing_up', 'name of the planning '
           'service'),
+    Param('estimator.kind', _E.kind, "what the law sees of /joint_states: "
+          "'none' (the measurement as it is), 'lowpass' (first-order "
+          "filters), 'ekf' (an extended Kalman filter on the chain's own "
+          "dynamics with the torques sent: for noisy or quantized sensors)",
+          choices=ESTIMATORS),
+    Param('estimator.use_velocity', _E.use_velocity, 'use the measured '
+          'velocities (false: positions alone; the filter makes the '
+          'velocities)'),
+    Param('estimator.cutoff', _E.cutoff, "Hz, 'lowpass' cut-off",
+          low=0.0, high=1e6),
+    Param('estimator.position_noise', _E.position_noise, "rad, 'ekf': "
+          'standard deviation of the measured positions', low=0.0,
+          high=1.0),
+    Param('estimator.velocity_noise', _E.velocity_noise, "rad/s, 'ekf': "
+          'standard deviation of the measured velocities', low=0.0,
+          high=1e3),
+    Param('estimator.encoder_counts', _E.encoder_counts, "counts per turn "
+          "of the encoders ('ekf': the quantization adds to the position "
+          "noise; 0: none)", low=0, high=2 ** 31),
+    Param('estimator.process_noise', _E.process_noise, "rad/s^2, 'ekf': "
+          'white joint acceleration the model does not explain (model '
+          'error, friction, torque noise)', low=0.0, high=1e6),
+    Param('estimator.measurement_delay', _E.measurement_delay, 's, known '
+          'age of each joint state (whole control periods): predicted '
+          'forward with the model', low=0.0, high=10.0),
+    Param('estimator.actuation_delay', _E.actuation_delay, 's, known delay '
+          'from a command to its torque (whole control periods): the law '
+          'computes the torque for the state and plan time when it acts',
+          low=0.0, high=10.0),
+    Param('estimator.physics_step', _C.physics_step, "s, RK4 step of the "
+          "estimator's model (the simulator's physics_step)", low=1e-6,
+          high=1.0),
+    Param('hold.dwell', _C.hold_dwell, 's of sim time the state (estimate)'
+          ' must stay outside the hold region before balancing gives up: '
+          'never on one sample', low=0.0, high=10.0, read_only=False),
+    Param('hold.region', _C.hold_region, "how leaving the upright is "
+          "judged: 'basin' (the hold law would not bring the estimate back:"
+          " simulated on the model whenever it is outside the law's linear "
+          "region, docs/design.md) or 'box' (some joint beyond the plan's "
+          "hold region, rad and rad/s)", choices=HOLD_REGIONS),
+    Param('hold.while_replanning', _C.hold_while_replanning, 'after leaving'
+          ' the hold region with re-planning on, keep the hold law on until '
+          'the new plan arrives (false: zero torque)', read_only=False),
     RELAY_PARAM,
     Param('serialized_io', True, 'take /joint_states and publish '
           '/effort_command serialized (rclpy raw subscription, publish of '
@@ -142,5 +188,19 @@ def core_settings(p: Dict[str, Any]) -> CoreSettings:
         replan_timeout=float(p['replan.timeout']),
         hold_simulation=bool(p['replan.hold_simulation']),
         max_planning_time=float(p['replan.max_planning_time']),
-        goal_level=int(p['replan.goal_level']))
+        goal_level=int(p['replan.goal_level']),
+        estimator=EstimatorSettings(
+            kind=p['estimator.kind'],
+            use_velocity=bool(p['estimator.use_velocity']),
+            cutoff=float(p['estimator.cutoff']),
+            position_noise=float(p['estimator.position_noise']),
+            velocity_noise=float(p['estimator.velocity_noise']),
+            encoder_counts=int(p['estimator.encoder_counts']),
+            process_noise=float(p['estimator.process_noise']),
+            measurement_delay=float(p['estimator.measurement_delay']),
+            actuation_delay=float(p['estimator.actuation_delay'])),
+        physics_step=float(p['estimator.physics_step']),
+        hold_dwell=float(p['hold.dwell']),
+        hold_region=p['hold.region'],
+        hold_while_replanning=bool(p['hold.while_replanning'])).validate()
 

@@ -311,108 +311,116 @@ def lyapunov_matrix(A_cl, Q) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _hold_rollouts(x0, position, gain, limits, act, dt, substeps, periods,
-                   inertia, beta, ggamma, P, out):
-    """For each row of x0 (k, 2n): the saturated hold law on the chain for
-    ``periods`` control periods (``substeps`` RK4 steps of ``dt`` each);
-    ``out[k]`` = x' P x at the end (inf if it diverged)."""
-    count, width = x0.shape
-    n = width // 2
+def _hold_rollout(q, dq, position, gain, limits, act, dt, substeps, periods,
+                  inertia, beta, ggamma, P, level):
+    """The clipped hold law from (q, dq) on the chain, one control period
+    (``substeps`` RK4 steps of ``dt``) at a time: the number of periods
+    until x' P x <= level (x = [q - position; q']), or -1 if that does not
+    happen within ``periods`` (or the state stops being finite)."""
+    n = q.shape[0]
+    width = 2 * n
+    q = q.copy()
+    dq = dq.copy()
     k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     qt, vt, sn, cs, rhs = (np.empty(n), np.empty(n), np.empty(n),
                            np.empty(n), np.empty(n))
     L = np.empty((n, n))
     tau = np.zeros(n)
     dx = np.empty(width)
-    for r in range(count):
-        q = x0[r, :n].copy()
-        dq = x0[r, n:].copy()
-        for _ in range(periods):
-            for i in range(n):
-                dx[i] = q[i] - position[i]
-                dx[n + i] = dq[i]
-            for a in range(act.shape[0]):
-                u = 0.0
-                for j in range(width):
-                    u -= gain[a, j] * dx[j]
-                lim = limits[a]
-                tau[act[a]] = min(max(u, -lim), lim)
-            for _ in range(substeps):
-                rk4_step_into(q, dq, tau, dt, inertia, beta, ggamma, k1, k2,
-                              k3, k4, qt, vt, sn, cs, L, rhs)
-        v = 0.0
+    for k in range(periods + 1):
         for i in range(n):
             dx[i] = q[i] - position[i]
             dx[n + i] = dq[i]
+        v = 0.0
         for i in range(width):
             for j in range(width):
                 v += dx[i] * P[i, j] * dx[j]
-        out[r] = v if np.isfinite(v) else np.inf
+        if not np.isfinite(v):
+            return -1
+        if v <= level:
+            return k
+        if k == periods:
+            break
+        for a in range(act.shape[0]):
+            u = 0.0
+            for j in range(width):
+                u -= gain[a, j] * dx[j]
+            lim = limits[a]
+            tau[act[a]] = min(max(u, -lim), lim)
+        for _ in range(substeps):
+            rk4_step_into(q, dq, tau, dt, inertia, beta, ggamma, k1, k2, k3,
+                          k4, qt, vt, sn, cs, L, rhs)
+    return -1
 
 
-@dataclass(frozen=True)
-class Basin:
-    """An estimate of the hold's region of attraction: the level set x' P x
-    <= level (x = [q - position; q']) of the closed loop's Lyapunov
-    function, every sampled state on it brought back by the saturated hold
-    law in simulation (:func:`hold_basin`)."""
-    P: np.ndarray                 # (2n, 2n)
-    level: float
+class HoldBasin:
+    """Whether the hold law ``tau = -gain [q - position; q']`` (clipped to
+    the torque limits) still brings the chain back to the upright
+    ``position`` from a state: a test of the basin of attraction itself,
+    by simulation, at run time.
 
-    def value(self, q, dq, position) -> float:
-        """x' P x / level: <= 1 inside."""
-        dx = np.concatenate((np.asarray(q, float) - position,
+    Near the upright the loop is linear: P solves its discrete Lyapunov
+    equation (the linearized period map; Q = the hold's own state cost
+    diag(q_weight, dq_weight) plus K' R K, so x' P x is the LQR's
+    cost-to-go), and inside the level ``linear_level`` at which the linear
+    law first reaches a torque limit, ``fraction`` of it, a state is in
+    the basin without further ado. Outside it, the clipped law is
+    simulated on the model (RK4 at the physics step) for up to
+    ``horizon`` s: the state is in the basin when that brings it back
+    inside the linear level. The model is the controller's own (it does
+    not know the plant's errors), so the test is that of the basin the
+    controller believes in; a state it calls outside may still come back
+    on the real robot and vice versa."""
+
+    def __init__(self, robot, position, gain, period: float,
+                 physics_step: float, *, horizon: float = 1.5,
+                 fraction: float = 0.5, q_weight: float = 10.0,
+                 dq_weight: float = 1.0, torque_weight: float = 1.0):
+        p = _params(robot)
+        n = p.n
+        self.chain = p
+        self.position = np.asarray(position, dtype=float)
+        self.gain = np.asarray(gain, dtype=float)
+        A, B = period_map_jacobians(p, self.position, np.zeros(n),
+                                    np.zeros(n), period, physics_step)
+        Q, R = _weights(n, p.actuated.size, q_weight, dq_weight,
+                        torque_weight)
+        K = self.gain
+        rho = float(np.max(np.abs(np.linalg.eigvals(A - B @ K))))
+        if not rho < 1.0:
+            raise ValueError(f'hold basin: the hold gain does not stabilize '
+                             f'the upright (spectral radius {rho:.6f})')
+        self.P = lyapunov_matrix(A - B @ K, Q + K.T @ R @ K)
+        Pinv = np.linalg.inv(self.P)
+        limits = np.asarray(p.torque_limits, dtype=float)
+        self.linear_level = fraction * min(
+            float(limits[a] ** 2 / (K[a] @ Pinv @ K[a]))
+            for a in range(p.actuated.size))
+        self.limits = limits
+        self.act = np.asarray(p.actuated, dtype=np.int64)
+        self.physics_step = float(physics_step)
+        self.substeps = period_steps(physics_step, period,
+                                     names=('physics_step', 'period'))
+        self.periods = int(round(horizon / period))
+        self.contains(self.position, np.zeros(n), simulate=True)  # compiled
+
+    def value(self, q, dq) -> float:
+        """x' P x / linear_level: <= 1 in the linear region."""
+        dx = np.concatenate((np.asarray(q, float) - self.position,
                              np.asarray(dq, float)))
-        return float(dx @ self.P @ dx) / self.level
+        return float(dx @ self.P @ dx) / self.linear_level
 
-
-def hold_basin(robot, position, gain, period: float, physics_step: float, *,
-               directions: int = 64, levels: int = 16, horizon: float = 3.0,
-               seed: int = 0, settled: float = 1e-3) -> Basin:
-    """The basin of the hold law ``tau = -gain [q - position; q']``
-    (clipped to the torque limits) at the upright ``position``, estimated
-    by sampling (Lyapunov level sets, checked in simulation):
-
-    P solves the closed loop's discrete Lyapunov equation with Q = I (the
-    linearized period map), so V = x' P x falls along the linear loop.
-    ``directions`` random directions are scaled to V = c for ``levels``
-    geometric levels c (1e-6 ... 1e2 times the level at which the
-    linearized torque first reaches a limit), and each state is simulated
-    for ``horizon`` s on the model's own physics with the clipped law. A
-    level is in the basin when every sample at it and below ends with V
-    below ``settled`` times its start; the estimate is the highest such
-    level (ValueError if not even the lowest is)."""
-    p = _params(robot)
-    n, act = p.n, p.actuated
-    position = np.asarray(position, dtype=float)
-    K = np.asarray(gain, dtype=float)
-    A, B = period_map_jacobians(p, position, np.zeros(n), np.zeros(n),
-                                period, physics_step)
-    P = lyapunov_matrix(A - B @ K, np.eye(2 * n))
-    rng = np.random.default_rng(seed)
-    d = rng.normal(size=(directions, 2 * n))
-    d /= np.sqrt(np.einsum('ki,ij,kj->k', d, P, d))[:, None]   # V(d) = 1
-    # the level at which the linear law first hits a torque limit
-    limits = p.torque_limits
-    Pinv = np.linalg.inv(P)
-    c_sat = min(float(limits[a] ** 2 / (K[a] @ Pinv @ K[a]))
-                for a in range(act.size))
-    cs = c_sat * np.geomspace(1e-6, 1e2, levels)
-    x0 = (d[None, :, :] * np.sqrt(cs)[:, None, None]).reshape(-1, 2 * n)
-    x0[:, :n] += position
-    substeps = period_steps(physics_step, period,
-                            names=('physics_step', 'period'))
-    out = np.empty(x0.shape[0])
-    _hold_rollouts(x0, position, K, np.asarray(limits, float),
-                   np.asarray(act, dtype=np.int64), float(physics_step),
-                   substeps, int(round(horizon / period)), p.inertia, p.beta,
-                   p.ggamma, P, out)
-    ok = (out.reshape(levels, directions) < settled * cs[:, None]).all(1)
-    if not ok[0]:
-        raise ValueError(f'hold_basin: even V = {cs[0]:.3g} is not brought '
-                         f'back in {horizon:g} s')
-    good = int(np.argmin(ok)) if not ok.all() else levels
-    return Basin(P=P, level=float(cs[good - 1]))
+    def contains(self, q, dq, simulate: bool = False) -> bool:
+        """In the basin (``simulate``: by simulation even inside the linear
+        region)."""
+        if self.value(q, dq) <= 1.0 and not simulate:
+            return True
+        p = self.chain
+        return _hold_rollout(
+            np.asarray(q, float), np.asarray(dq, float), self.position,
+            self.gain, self.limits, self.act, self.physics_step,
+            self.substeps, self.periods, p.inertia, p.beta, p.ggamma,
+            self.P, self.linear_level) >= 0
 
 
 # --- the laws --------------------------------------------------------------------
@@ -554,6 +562,10 @@ class HoldLaw:
 
 # --- which law runs when: the controller's plan logic -------------------------------
 
+#: s of plan time: outside the linear region the basin is simulated at most
+#: this often (each test simulates up to HoldBasin's horizon)
+BASIN_CHECK_PERIOD = 0.01
+
 TRACKING = 'tracking'           # along the plan
 HOLDING = 'holding'             # after a plan without a hold: its last pose
 BALANCING = 'balancing'         # after a plan with a hold: the hold law
@@ -581,8 +593,9 @@ class PlanLaws:
       FEEDBACK_JOINT_TORQUE plans;
     - after it, with a hold: BALANCING with :class:`HoldLaw` for as long as
       the state stays in the hold's region: the plan's box (every |q_i -
-      q*_i| and |q_i'| within ``hold.region``) or, given a ``basin``, its
-      level set. The chain leaves only after ``dwell`` s (plan time)
+      q*_i| and |q_i'| within ``hold.region``) or, given a ``basin``
+      (:class:`HoldBasin`), the hold law's basin of attraction. The chain
+      leaves only after ``dwell`` s (plan time)
       outside without a break, never on one sample: the step that
       decides returns LEFT_REGION, and so does every later one until the
       plan is replaced (latched), still with the hold's output (which the
@@ -594,7 +607,7 @@ class PlanLaws:
     sized state)."""
 
     def __init__(self, robot: Robot, tracked, gains=None, *,
-                 dwell: float = 0.0, basin: Optional[Basin] = None):
+                 dwell: float = 0.0, basin: Optional[HoldBasin] = None):
         from tspfl_core.tracking import TrackingGains, TrackingLaw
         if not (math.isfinite(dwell) and dwell >= 0):
             raise ValueError(f'hold_dwell: must be finite and >= 0 s, got '
@@ -617,6 +630,8 @@ class PlanLaws:
                      HoldLaw(robot, h.position, h.gain, h.region, self.task))
         self.dwell = float(dwell)
         self.basin = basin
+        self.checked_at: Optional[float] = None     # the last simulated test
+        self.checked_inside = True
         self.outside_since: Optional[float] = None  # plan time, s
         self.left_at: Optional[float] = None     # plan time, s
         self.left_deviation = math.nan
@@ -638,7 +653,14 @@ class PlanLaws:
         if phase == LEFT_REGION:
             return PlanStep(phase, out, None, deviation)
         if self.basin is not None:
-            inside = self.basin.value(q, dq, self.hold.position) <= 1.0
+            if self.basin.value(q, dq) <= 1.0:
+                inside = True
+            elif self.checked_at is not None and \
+                    t - self.checked_at < BASIN_CHECK_PERIOD - 1e-12:
+                inside = self.checked_inside     # simulated not long ago
+            else:
+                inside = self.basin.contains(q, dq)
+                self.checked_at, self.checked_inside = t, inside
         if inside:
             self.outside_since = None
         else:
