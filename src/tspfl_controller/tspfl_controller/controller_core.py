@@ -202,6 +202,13 @@ class ActivePlan:
                           self.settings)
 
 
+def region_text(plan: ActivePlan) -> str:
+    """How the plan's hold region is judged, for the status."""
+    if plan.basin is not None:
+        return "region: the hold law's basin"
+    return f'region {plan.tracked.hold.region:g} rad, rad/s'
+
+
 def reason_detail(plan: ActivePlan) -> str:
     """When and how far the chain left the hold's region."""
     laws = plan.laws
@@ -461,8 +468,7 @@ class ControllerCore:
               "the plan's feedback gains (time-varying LQR)" if with_gains
               else 'PD on y')
         if tracked.hold is not None:
-            fb += (', then balancing with its hold gain (region '
-                   f'{tracked.hold.region:g})')
+            fb += f', then balancing with its hold gain ({region_text(active)})'
         periods = [('feedback gains', traj.feedback_period)] if with_gains \
             else []
         if tracked.hold is not None:
@@ -626,8 +632,8 @@ class ControllerCore:
             elif mode == BALANCING:
                 hold = plan.tracked.hold
                 self.status = (f"balancing at the upright with the plan's "
-                               f'hold gain since t = {end:.3f} s (region '
-                               f'{hold.region:g} rad, rad/s; re-plans: '
+                               f'hold gain since t = {end:.3f} s ('
+                               f'{region_text(plan)}; re-plans: '
                                f'{self.replans})')
             else:
                 self.status = (f'holding the last target of the plan since '
@@ -645,9 +651,14 @@ class ControllerCore:
         re-planning is on."""
         hold = plan.tracked.hold
         left = plan.start_ns * 1e-9 + plan.laws.left_at
-        detail = (f'at t = {left:.3f} s the deviation from the held upright '
-                  f'was {plan.laws.left_deviation:.3g} > the region '
-                  f'{hold.region:g} (rad, rad/s)')
+        if plan.basin is not None:
+            detail = (f'at t = {left:.3f} s the hold law would not bring the '
+                      f'chain back (deviation {plan.laws.left_deviation:.3g}'
+                      f' rad, rad/s, for {plan.laws.dwell:g} s)')
+        else:
+            detail = (f'at t = {left:.3f} s the deviation from the held '
+                      f'upright was {plan.laws.left_deviation:.3g} > the '
+                      f'region {hold.region:g} (rad, rad/s)')
         if step.out is not None and self.pending is None and \
                 self.replan_settings.enabled:
             why = self.monitor.request(stamp * 1e-9, LEFT_REGION)

@@ -43,8 +43,9 @@ class ControllerStateWriter:
     """One tspfl_msgs/ControllerState, built once and refilled from each of
     the core's state reports: every field is set on every fill."""
 
-    def __init__(self, joint_names):
+    def __init__(self, joint_names, estimator: str = 'none'):
         self.msg = ControllerState(joint_names=list(joint_names))
+        self.estimator = estimator
         self.n = len(joint_names)
         self.plan = None                # the plan whose names are in msg
 
@@ -56,6 +57,13 @@ class ControllerStateWriter:
         s.replan_pending = r.pending
         s.compute_time = r.compute
         s.position, s.velocity = r.q.tolist(), r.dq.tolist()
+        s.estimator = self.estimator
+        if r.q_est is not None and r.q_est.size == r.q.size:
+            s.estimated_position = r.q_est.tolist()
+            s.estimated_velocity = r.dq_est.tolist()
+        else:
+            s.estimated_position, s.estimated_velocity = s.position, \
+                s.velocity
         s.effort = r.effort.tolist()
         s.rank_threshold = float(rank_threshold)
         if r.plan is not self.plan:

@@ -125,7 +125,8 @@ class ControllerNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.cmd_msg = JointState(name=self.act_names)
         self.state_order = JointStateOrder(self.names)
-        self.state_writer = ControllerStateWriter(self.names)
+        self.state_writer = ControllerStateWriter(
+            self.names, self.core.settings.estimator.kind)
         self.target_msg = PointStamped()
         self.target_msg.header.frame_id = 'base_link'
         g = self.core.gains

@@ -30,10 +30,13 @@ float64[] y_desired_dot           # [unit_i/s] y_d'
 float64[] y_desired_ddot          # [unit_i/s^2] y_d''
 
 # feedback
-float64[] position                # [rad] measured relative joint angles q
+float64[] position                # [rad] measured relative joint angles q (the /joint_states received)
 float64[] velocity                # [rad/s] measured joint velocities q'
 float64[] y                       # [unit_i] y = f(q)
 float64[] y_dot                   # [unit_i/s] y' = J q'
+string estimator                  # [-] what the law saw of the joint states: 'none' (the measurement), 'lowpass' or 'ekf' (estimator.kind)
+float64[] estimated_position      # [rad] the joint angles the law used: the estimate at the time the command acts (= position with estimator 'none' and no delays)
+float64[] estimated_velocity      # [rad/s] the joint velocities the law used
 
 # error
 float64[] y_error                 # [unit_i] y_d - y
