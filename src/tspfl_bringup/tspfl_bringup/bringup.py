@@ -2,6 +2,7 @@
 
     tspfl_bringup [--robot paaaa] [--seed 0] [--mode lockstep|realtime]
                   [--duration S] [--max-planning-time S] [--param NAME:=VALUE]
+                  [--overlay FILE] [--realistic] [--push JOINT:TORQUE:DURATION[:AFTER]]
 
 Starts the simulator, the planner and the controller as separate processes,
 each with ``--ros-args --params-file config/<robot>.yaml`` (what
@@ -10,7 +11,13 @@ install), requests a swing-up plan over the /plan_swing_up action (its progress
 shown while it plans) from the simulator's current state, lets the
 controller execute it, stops every process (SIGINT to each process group,
 then SIGKILL) and prints a summary computed from what the simulator
-published on /joint_states.
+published on /joint_states (on /sim/true_joint_states, the true state, when
+the simulated robot is imperfect).
+
+``--overlay FILE`` adds a parameter file for every node after the robot's
+(``--realistic``: the shipped ``config/realistic.yaml``, an imperfect robot
+and the controller's matching estimator); ``--push`` asks /sim/push for a
+torque pulse during balancing, AFTER s after the plan's end.
 
 SIGINT (Ctrl-C) or SIGTERM at any moment (while the nodes start, while the
 planner plans: the goal is cancelled, while the controller tracks, while
@@ -26,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
@@ -46,13 +54,24 @@ class StartupError(RuntimeError):
     pass
 
 
-def resolve_config(robot: str) -> Path:
+#: the overlay --realistic adds (a name in config/, like the robots)
+REALISTIC = 'realistic'
+#: --realistic without --push: 1 N m for 0.1 s on the second joint (index
+#: 1: the first actuated one of PA and PAAAA), 2 s after the plan's end
+REALISTIC_PUSH = '1:1.0:0.1:2.0'
+#: s after the plan's end a --push without AFTER starts
+PUSH_AFTER = 2.0
+#: s of sim time the run goes on at least after the last push's end
+AFTER_LAST_PUSH = 5.0
+
+
+def resolve_config(robot: str, option: str = '--robot') -> Path:
     """A path to a YAML file, or a robot name looked up in the installed
     share/tspfl_bringup/config (then the source tree's config/)."""
     path = Path(robot)
     if path.suffix in ('.yaml', '.yml') or os.sep in robot:
         if not path.is_file():
-            raise StartupError(f'--robot: no such file {robot}')
+            raise StartupError(f'{option}: no such file {robot}')
         return path.resolve()
     dirs = []
     try:
@@ -68,7 +87,43 @@ def resolve_config(robot: str) -> Path:
             return candidate.resolve()
     known = sorted({p.stem for d in dirs if d.is_dir()
                     for p in d.glob('*.yaml')})
-    raise StartupError(f'--robot: no config for {robot!r}; known: {known}')
+    raise StartupError(f'{option}: no config for {robot!r}; known: {known}')
+
+
+class PushSpec:
+    """One --push JOINT:TORQUE:DURATION[:AFTER]: a rectangular torque pulse
+    of TORQUE N m for DURATION s on JOINT (a joint name, or its index, 0 =
+    the base joint), starting AFTER s (default PUSH_AFTER) after the plan's
+    end."""
+
+    def __init__(self, text: str):
+        parts = text.split(':')
+        if len(parts) not in (3, 4) or not parts[0]:
+            raise StartupError(f'--push {text!r}: use '
+                               f'JOINT:TORQUE:DURATION[:AFTER]')
+        self.text = text
+        self.joint = parts[0]
+        try:
+            self.torque = float(parts[1])
+            self.duration = float(parts[2])
+            self.after = float(parts[3]) if len(parts) == 4 else PUSH_AFTER
+        except ValueError:
+            raise StartupError(f'--push {text!r}: TORQUE, DURATION and AFTER '
+                               f'are numbers (N m, s, s)') from None
+        if not (self.duration > 0) or not all(
+                map(math.isfinite, (self.torque, self.duration, self.after))):
+            raise StartupError(f'--push {text!r}: DURATION must be > 0 and '
+                               f'every number finite')
+
+    def joint_name(self, names) -> str:
+        """The joint's name among ``names`` (a name, or an index)."""
+        if self.joint in names:
+            return self.joint
+        if self.joint.isdigit() and int(self.joint) < len(names):
+            return names[int(self.joint)]
+        raise StartupError(f'--push {self.text!r}: no joint {self.joint!r} '
+                           f'(the joints: {list(names)}, or their index 0..'
+                           f'{len(names) - 1})')
 
 
 def parse_args(argv):
@@ -115,6 +170,26 @@ def parse_args(argv):
                     help='s of wall time for the whole run')
     ap.add_argument('--startup-timeout', type=float, default=180.0,
                     help='s of wall time for the nodes to come up')
+    imperfect = ap.add_argument_group(
+        'an imperfect robot (docs/getting_started.md: An imperfect robot)')
+    imperfect.add_argument(
+        '--overlay', action='append', default=[], metavar='FILE',
+        help='extra parameter file for every node, after the robot\'s (a '
+             'name in config/ or a path; repeatable, later files win)')
+    imperfect.add_argument(
+        '--realistic', action='store_true',
+        help='--overlay realistic: a 12-bit encoder differentiated at '
+             '500 Hz, 4 ms sensing and 2 ms actuation delay, torque noise, '
+             'friction, and the controller\'s matching estimator; without '
+             f'--push also a push {REALISTIC_PUSH} (1 N m for 0.1 s on '
+             'joint index 1, 2 s after the plan\'s end)')
+    imperfect.add_argument(
+        '--push', action='append', default=[],
+        metavar='JOINT:TORQUE:DURATION[:AFTER]',
+        help='push the robot through /sim/push: TORQUE N m on JOINT (name '
+             f'or index) for DURATION s, AFTER s (default {PUSH_AFTER:g}) '
+             'after the plan\'s end (repeatable); the run goes on at least '
+             f'{AFTER_LAST_PUSH:g} s of sim time after the last push')
     recording.add_recording_arguments(ap)    # --bag DIR, --no-bag
     return ap.parse_args(argv)
 
@@ -158,6 +233,18 @@ def _main(argv, stop: StopSignals) -> int:
             print(f'tspfl_bringup: --param {p!r}: use NAME:=VALUE',
                   file=sys.stderr)
             return 2
+    try:
+        overlays = [resolve_config(o, '--overlay') for o in args.overlay]
+        if args.realistic:
+            overlays.append(resolve_config(REALISTIC, '--realistic'))
+        pushes = [PushSpec(p) for p in args.push]
+        if args.realistic and not pushes:
+            pushes = [PushSpec(REALISTIC_PUSH)]
+    except StartupError as exc:
+        print(f'tspfl_bringup: {exc}', file=sys.stderr)
+        return 2
+    args.overlay_files = overlays
+    args.pushes = pushes
     cfg = yaml.safe_load(config.read_text())
     log_dir = Path(args.log_dir) if args.log_dir else Path(
         tempfile.mkdtemp(prefix='tspfl_bringup_'))
@@ -179,10 +266,15 @@ def _main(argv, stop: StopSignals) -> int:
             stop.check()
             argv_ = [find_executable(package, exe), '--ros-args',
                      '--params-file', str(config)]
+            for o in overlays:
+                argv_ += ['--params-file', str(o)]
             for p in extra[name] + args.param:
                 argv_ += ['-p', p]
             log = None if args.verbose else log_dir / f'{name}.log'
             children.append(Child(name, argv_, log))
+        if overlays:
+            print('tspfl_bringup: overlays: '
+                  + ', '.join(str(o) for o in overlays), flush=True)
         print(f'tspfl_bringup: {config.stem} ({args.mode}): started '
               + ', '.join(f'{c.name} (pid {c.pid})' for c in children)
               + ('' if args.verbose else f'; node logs in {log_dir}'),

@@ -1,7 +1,9 @@
 """The bringup's ROS side: wait for the nodes, request the plan (the
 /plan_swing_up action: its progress shown as it plans, the goal cancelled
 on a stop signal), summarise what the simulator publishes while the
-controller executes it.
+controller executes it; ask /sim/push for the pushes (during balancing).
+When the simulator publishes its true state (/sim/true_joint_states: an
+imperfect robot), the motion is judged on it.
 
 The summary is computed as the messages arrive
 (:class:`tspfl_core.metrics.RunMetrics`, :class:`summary.TrackingError`):
@@ -23,10 +25,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from tspfl_msgs.msg import ControllerState, SwingUpPlan
+from tspfl_msgs.msg import ControllerState, SimulatorStatus, SwingUpPlan
+from tspfl_msgs.srv import ApplyPush
 
 from tspfl_bringup.processes import StopSignals
-from tspfl_bringup.summary import RunSummary, TrackingError, apply_metrics
+from tspfl_bringup.summary import (MEASURED, TRUE, MeasurementError,
+                                   PushRecovery, PushResult, RunSummary,
+                                   StatePairs, TrackingError, apply_metrics)
 from tspfl_core.goals import GoalSpec
 from tspfl_core.metrics import RunMetrics
 from tspfl_core.model import Robot
@@ -54,7 +59,9 @@ class ClosedLoopRun:
         self.recorder = recorder
         self.stop = stop if stop is not None else StopSignals()
         self.context = rclpy.Context()
-        rclpy.init(args=['--ros-args', '--params-file', str(config)]
+        files = [config, *getattr(args, 'overlay_files', [])]
+        rclpy.init(args=['--ros-args']
+                   + sum((['--params-file', str(f)] for f in files), [])
                    + sum((['-p', p] for p in args.param), []),
                    context=self.context,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -74,6 +81,19 @@ class ClosedLoopRun:
         self.metrics = None    # RunMetrics, from the start of tracking
         self.tracking = None   # TrackingError, from the start of tracking
         self.recorded = [] if args.record else None   # every sample
+        # the true state (an imperfect robot): matched to /joint_states by
+        # stamp; the motion is judged on it when it was there at the start
+        # of tracking (self.judged_on, decided then)
+        self.pairs = StatePairs()
+        self.early_pairs = deque(maxlen=EARLY_WINDOW)
+        self.true_seen = False
+        self.judged_on = None
+        self.measurement = MeasurementError()
+        self.status = None        # the latest /sim/status
+        self.estimator = ''       # ControllerState.estimator
+        self.push_specs = list(getattr(args, 'pushes', []))
+        self.push_results = []    # PushResult, in time order
+        self.recovery = None      # PushRecovery, from the start of tracking
         self.controller_seen = False
         self.t_start = None
         self.replans = 0
@@ -98,11 +118,17 @@ class ClosedLoopRun:
         self.loop.create_subscription(ControllerState, 'controller_state',
                                       self.on_controller_state,
                                       qos.reliable(10000))
+        self.loop.create_subscription(JointState, 'sim/true_joint_states',
+                                      self.on_true_joint_states,
+                                      qos.reliable(10000))
         self.hot = LoopSpinner(self.loop)
         self._next_rest = 0.0
         self.node.create_subscription(SwingUpPlan, 'plan', self.on_plan,
                                       qos.LATCHED)
         self.plan_goal = PlanGoal(self.node, 'plan_swing_up')
+        self.node.create_subscription(SimulatorStatus, 'sim/status',
+                                      self.on_status, qos.RELIABLE)
+        self.push_client = self.node.create_client(ApplyPush, 'sim/push')
         self.pattern = self.robot.pattern
 
     # -- the run's figures, as the messages arrive ----------------------------------
@@ -115,16 +141,52 @@ class ClosedLoopRun:
             self.index = [names.index(n) for n in self.robot.joint_names]
         idx = self.index
         t = seconds_of(msg.header.stamp)
+        t_ns = ns_of(msg.header.stamp)
         q = np.asarray(msg.position, float)[idx]
         dq = np.asarray(msg.velocity, float)[idx]
         eff = np.asarray(msg.effort, float)[idx]
         if self.recorded is not None:
             self.recorded.append((t, q, dq, eff))
+        if self.true_seen:
+            self.on_pair(self.pairs.add_measured(t_ns, q, dq, eff))
         if self.metrics is None:
-            self.early.append((t, ns_of(msg.header.stamp), q, dq, eff))
+            self.early.append((t, t_ns, q, dq, eff))
             return
+        if self.judged_on == MEASURED:
+            self.add_judged(t, t_ns, q, dq, eff)
+
+    def on_true_joint_states(self, msg):
+        if self.finished() or self.index is None:
+            return
+        self.true_seen = True
+        idx = self.index
+        q = np.asarray(msg.position, float)[idx]
+        dq = np.asarray(msg.velocity, float)[idx]
+        self.on_pair(self.pairs.add_true(ns_of(msg.header.stamp), q, dq))
+
+    def on_pair(self, pair) -> None:
+        """A measured and a true state of one stamp: the motion judged on
+        the true one (with the motors' torque, from /joint_states)."""
+        if pair is None:
+            return
+        if self.metrics is None:
+            self.early_pairs.append(pair)
+            return
+        if self.judged_on != TRUE:
+            return
+        t_ns, qm, dqm, eff, qt, dqt = pair
+        if t_ns * 1e-9 >= self.t_start - 1e-12:
+            self.measurement.add(qm, dqm, qt, dqt)
+        self.add_judged(t_ns * 1e-9, t_ns, qt, dqt, eff)
+
+    def add_judged(self, t, t_ns, q, dq, eff) -> None:
         self.metrics.add(t, q, dq, eff)
-        self.tracking.add_state(ns_of(msg.header.stamp), q, dq)
+        self.tracking.add_state(t_ns, q, dq)
+        if t >= self.t_start - 1e-12:
+            self.recovery.add(t - self.t_start, q)
+
+    def on_status(self, msg):
+        self.status = msg
 
     def start_metrics(self, t_start: float) -> None:
         """From the start of tracking on: the figures of the run, fed the
@@ -136,13 +198,23 @@ class ClosedLoopRun:
                                   plan_end=duration if duration > 0 else None)
         self.tracking = TrackingError(
             self.robot, plan.task_space_trajectory.task_space)
-        for t, t_ns, q, dq, eff in self.early:
-            self.metrics.add(t, q, dq, eff)
-            self.tracking.add_state(t_ns, q, dq)
+        self.recovery = PushRecovery(self.metrics.tolerance)
+        imperfect = bool(self.status is not None and self.status.perturbations)
+        self.judged_on = TRUE if (self.true_seen or imperfect) else MEASURED
+        if self.judged_on == TRUE:
+            early = list(self.early_pairs)
+            self.early_pairs.clear()
+            for pair in early:
+                self.on_pair(pair)
+        else:
+            for t, t_ns, q, dq, eff in self.early:
+                self.add_judged(t, t_ns, q, dq, eff)
         self.early.clear()
+        self.early_pairs.clear()
 
     def on_controller_state(self, msg):
         self.controller_seen = True
+        self.estimator = getattr(msg, 'estimator', '') or self.estimator
         t = seconds_of(msg.header.stamp)
         if msg.mode == ControllerState.MODE_TRACKING and self.t_start is None \
                 and self.resp is not None and self.resp.success:
@@ -208,6 +280,9 @@ class ClosedLoopRun:
                         'the controller (/controller_state)')
         self.spin_until(self.plan_goal.server_is_ready, a.startup_timeout,
                         'the planner (/plan_swing_up)')
+        # what the simulated robot is like (/sim/status: its perturbations)
+        self.spin_until(lambda: self.status is not None, a.startup_timeout,
+                        'the simulator\'s status (/sim/status)')
         self.wait_for_recorder()
         req = Goal()
         state = self.latest_state
@@ -234,11 +309,69 @@ class ClosedLoopRun:
         self.limit = self.t_start + a.max_sim_time
         self.end = self.t_start + (a.duration if a.duration > 0
                                    else plan_duration + a.hold)
+        if self.push_specs:
+            self.request_pushes(self.t_start + plan_duration)
         print(f'tspfl_bringup: tracking from t = {self.t_start:.3f} s; '
               f'running to t = {self.end:.3f} s of sim time', flush=True)
         self.spin_until(self.finished, a.timeout, 'the end of the run')
+        if self.push_results:
+            self.wait_for_status(self.end)
         self.wall_time = time.monotonic() - self.wall_start
         return self.summary()
+
+    def request_pushes(self, plan_end: float) -> None:
+        """Ask /sim/push for each --push, AFTER s after ``plan_end`` (s of
+        sim time), and run at least AFTER_LAST_PUSH s past the last one's
+        end."""
+        from tspfl_bringup.bringup import AFTER_LAST_PUSH, StartupError
+        names = list(self.robot.joint_names)
+        self.spin_until(self.push_client.service_is_ready, 30.0,
+                        'the simulator\'s /sim/push')
+        results = []
+        for spec in self.push_specs:
+            joint = spec.joint_name(names)
+            r = PushResult(joint=joint, torque=spec.torque,
+                           duration=spec.duration, after_plan_end=spec.after)
+            req = ApplyPush.Request()
+            req.joint, req.torque, req.duration = joint, spec.torque, \
+                spec.duration
+            req.start_time = plan_end + spec.after
+            req.shape = 'rectangle'
+            future = self.push_client.call_async(req)
+            try:
+                self.spin_until(future.done, 30.0, 'the answer of /sim/push')
+            except StartupError as exc:
+                r.message = str(exc)
+                results.append(r)
+                continue
+            answer = future.result()
+            r.scheduled, r.message = bool(answer.success), answer.message
+            if r.scheduled:
+                r.time = answer.start_time - self.t_start
+                self.recovery.add_push(r.time)
+            print(f'tspfl_bringup: /sim/push: {answer.message}', flush=True)
+            results.append(r)
+        results.sort(key=lambda r: (r.time is None, r.time or 0.0))
+        self.push_results = results
+        ends = [self.t_start + r.time + r.duration for r in results
+                if r.scheduled]
+        if ends:
+            end = max(ends) + AFTER_LAST_PUSH
+            if end > self.end:
+                self.end = end
+                print(f'tspfl_bringup: running {AFTER_LAST_PUSH:g} s past '
+                      f'the last push, to t = {self.end:.3f} s', flush=True)
+            self.limit = max(self.limit, self.end)
+
+    def wait_for_status(self, t: float, timeout: float = 5.0) -> None:
+        """Until a /sim/status of sim time ``t`` or later (its push count
+        then covers the run), at most ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while (self.status is None
+               or seconds_of(self.status.header.stamp) < t) and \
+                time.monotonic() < deadline:
+            self.stop.check()
+            self.spin_once(0.05)
 
     def finished(self) -> bool:
         """Whether the newest joint state is at the end of the run."""
@@ -347,6 +480,24 @@ class ClosedLoopRun:
         s.task_coordinates = list(
             resp.plan.task_space_trajectory.coordinate_names)
         s.rms_task_error = self.tracking.value().tolist()
+        s.judged_on = self.judged_on or MEASURED
+        if self.status is not None:
+            s.perturbations = self.status.perturbations
+        s.estimator = self.estimator
+        if self.measurement.samples:
+            s.measured_samples = self.measurement.samples
+            s.measured_position_rms = \
+                self.measurement.position.value().tolist()
+            s.measured_velocity_rms = \
+                self.measurement.velocity.value().tolist()
+        if self.push_results:
+            s.pushes = self.push_results
+            for k, r in enumerate(p for p in s.pushes if p.scheduled):
+                for name, value in self.recovery.result(k).items():
+                    setattr(r, name, value)
+            if self.status is not None:
+                s.pushes_applied = int(self.status.pushes_applied)
+            s.upright_before_push = self.recovery.upright_since(0)
         wall = getattr(self, 'wall_time', None)
         if wall is None and self.wall_start is not None:
             wall = time.monotonic() - self.wall_start

@@ -2,7 +2,11 @@
 
 Input: the /joint_states the simulator published (t, q, q', effort) and, for
 the tracking error, the reference y_d the controller reported per stamp
-(/controller_state). Every figure of the motion (goal levels, theta_com,
+(/controller_state). When the simulated robot is imperfect the motion is
+judged on its true state (/sim/true_joint_states, matched to /joint_states
+by stamp: :class:`StatePairs`), with the motors' torque from /joint_states;
+:class:`MeasurementError` compares the two, :class:`PushRecovery` says
+whether and when the chain was upright again after each push. Every figure of the motion (goal levels, theta_com,
 r_com, winding, torques, the balance at the upright) is computed by
 :class:`tspfl_core.metrics.RunMetrics`, the same code tspfl_review uses;
 this module holds the summary's record and its text.
@@ -15,11 +19,32 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from tspfl_core.goals import GoalSpec
-from tspfl_core.metrics import (BalanceMetrics, RunMetrics, RunningRms,
-                                format_balance)
+from tspfl_core.goals import GoalSpec, wrap
+from tspfl_core.metrics import (UPRIGHT_TOLERANCE, BalanceMetrics, RunMetrics,
+                                RunningRms, format_balance, upright_deviation)
 from tspfl_core.model import Robot
 from tspfl_core.task_space import make_task_space, task_error
+
+
+MEASURED = '/joint_states'
+TRUE = '/sim/true_joint_states'
+
+
+@dataclass
+class PushResult:
+    """One push the bringup asked /sim/push for, and the chain after it;
+    times in s after the start of tracking."""
+    joint: str
+    torque: float                          # N m
+    duration: float                        # s
+    after_plan_end: float                  # s, as asked
+    scheduled: bool = False                # /sim/push accepted it
+    message: str = ''                      # its answer
+    time: Optional[float] = None           # s, the push's start
+    max_deviation: Optional[float] = None  # rad, from its start to the next push or the end
+    left_upright: bool = False             # the deviation reached the tolerance after it
+    recovered: bool = False                # upright again before the next push or the end
+    recovery_time: Optional[float] = None  # s from the push's start to back within the tolerance (and stayed)
 
 
 @dataclass
@@ -64,6 +89,19 @@ class RunSummary:
     # upright, final rates, the COM's unwound angle range, max |q_i| (i >= 2);
     # times in s after the start, like time_reached
     balance: BalanceMetrics = field(default_factory=BalanceMetrics)
+    # an imperfect robot: what the motion was judged on (MEASURED or TRUE),
+    # the simulator's perturbations (/sim/status), the measured minus the
+    # true state (RMS per joint, matched stamps from the start of tracking)
+    judged_on: str = MEASURED
+    perturbations: str = ''
+    estimator: str = ''                   # the controller's (ControllerState.estimator)
+    measured_position_rms: List[float] = field(default_factory=list)  # rad
+    measured_velocity_rms: List[float] = field(default_factory=list)  # rad/s
+    measured_samples: int = 0             # matched pairs
+    # pushes asked for on /sim/push; pushes_applied from /sim/status
+    pushes: List[PushResult] = field(default_factory=list)
+    pushes_applied: Optional[int] = None
+    upright_before_push: Optional[float] = None   # s: upright from then to the first push
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -98,6 +136,121 @@ def summarize_motion(robot: Robot, goal: GoalSpec, t, q, dq, effort, *,
                          if summary.plan_duration > 0 else None)
     metrics.extend(t, q, dq, effort)
     return apply_metrics(metrics, summary)
+
+
+class StatePairs:
+    """Measured and true joint states matched by their stamp (ns), as the
+    two topics arrive in either order; each stamp is paired once (a
+    resend of a waiting state repeats it). Memory: at most ``window``
+    unmatched states of each kind."""
+
+    def __init__(self, window: int = 2000):
+        self.window = window
+        self.measured: Dict[int, tuple] = {}
+        self.true: Dict[int, tuple] = {}
+        self.last: Optional[int] = None   # stamp of the newest pair
+
+    def _keep(self, box, ns, value):
+        box[ns] = value
+        while len(box) > self.window:
+            del box[next(iter(box))]
+
+    def add_measured(self, ns: int, q, dq, effort):
+        """(ns, q_meas, dq_meas, effort, q_true, dq_true) when the true
+        state of this stamp is there, else None."""
+        if self.last is not None and ns <= self.last:
+            return None
+        true = self.true.pop(ns, None)
+        if true is None:
+            self._keep(self.measured, ns, (q, dq, effort))
+            return None
+        return self._pair(ns, (q, dq, effort), true)
+
+    def add_true(self, ns: int, q, dq):
+        if self.last is not None and ns <= self.last:
+            return None
+        meas = self.measured.pop(ns, None)
+        if meas is None:
+            self._keep(self.true, ns, (q, dq))
+            return None
+        return self._pair(ns, meas, (q, dq))
+
+    def _pair(self, ns, meas, true):
+        self.last = ns
+        for box in (self.measured, self.true):
+            for k in [k for k in box if k <= ns]:
+                del box[k]
+        return (ns, meas[0], meas[1], meas[2], true[0], true[1])
+
+
+class MeasurementError:
+    """RMS per joint of the measured minus the true positions (wrapped)
+    and velocities."""
+
+    def __init__(self):
+        self.position, self.velocity = RunningRms(), RunningRms()
+
+    def add(self, q_meas, dq_meas, q_true, dq_true) -> None:
+        self.position.add(wrap(np.asarray(q_meas, float)
+                               - np.asarray(q_true, float)))
+        self.velocity.add(np.asarray(dq_meas, float)
+                          - np.asarray(dq_true, float))
+
+    @property
+    def samples(self) -> int:
+        return self.position.count
+
+
+class PushRecovery:
+    """Whether the chain was upright (every link within ``tolerance`` of
+    pi, :func:`tspfl_core.metrics.upright_deviation`) before the first push
+    and again after each one, from samples (t, q) fed in time order. Each
+    push's window runs from its start to the next push's start or the end
+    of the run; the chain recovered when it was within the tolerance at
+    the window's end, and its recovery time is from the push's start to
+    the beginning of that last stretch within the tolerance. Push times
+    (s, the samples' axis) may be added while the samples come, before the
+    samples reach them."""
+
+    def __init__(self, tolerance: float = UPRIGHT_TOLERANCE):
+        self.tolerance = tolerance
+        self.starts: List[float] = []
+        # per window (0: before the first push): [since, max_dev, left, seen]
+        self.windows: List[list] = [[None, 0.0, False, False]]
+
+    def add_push(self, start: float) -> None:
+        self.starts.append(float(start))
+        self.starts.sort()
+        self.windows.append([None, 0.0, False, False])
+
+    def add(self, t: float, q) -> None:
+        k = int(np.searchsorted(self.starts, t, side='right'))
+        w = self.windows[k]
+        dev = float(upright_deviation(q)[0])
+        w[3] = True
+        w[1] = max(w[1], dev) if np.isfinite(dev) else float('inf')
+        if dev < self.tolerance:
+            if w[0] is None:
+                w[0] = float(t)
+        else:
+            w[0] = None
+            w[2] = True
+
+    def upright_since(self, k: int) -> Optional[float]:
+        """The start of window k's last stretch within the tolerance that
+        lasts to its end (None: not upright at its end)."""
+        return self.windows[k][0]
+
+    def result(self, k: int) -> dict:
+        """Push k (0-based, in time order): max_deviation, left_upright,
+        recovered, recovery_time."""
+        since, max_dev, left, seen = self.windows[k + 1]
+        if not seen:
+            return {}
+        return {'max_deviation': max_dev, 'left_upright': left,
+                'recovered': since is not None,
+                'recovery_time': (None if since is None
+                                  else max(0.0, since - self.starts[k]))}
 
 
 class TrackingError:
@@ -218,8 +371,71 @@ def format_summary(s: RunSummary) -> str:
         'RMS task error: ' + (', '.join(
             f'{name} {e:.4f}' for name, e in zip(s.task_coordinates,
                                                  s.rms_task_error))
-            or 'n/a') + ' (y_d - y, y from the simulator)',
+            or 'n/a') + ' (y_d - y, y from the simulator'
+        + (', true state)' if s.judged_on == TRUE else ')'),
     ]
+    lines += format_imperfect(s)
     lines += format_balance(s.balance)
+    lines += format_pushes(s)
     return '\n'.join(lines)
+
+
+def _values(x, fmt='{:.2g}') -> str:
+    return ' '.join(fmt.format(v) for v in x)
+
+
+def format_imperfect(s: RunSummary) -> List[str]:
+    """What the run was judged on and how far the measurement was from the
+    truth (nothing for a perfect robot with no push)."""
+    lines = []
+    if s.judged_on == TRUE:
+        lines.append(f'judged on:      the true state ({TRUE}); the '
+                     f'controller saw {MEASURED} as measured')
+    if s.perturbations:
+        lines.append(f'imperfect:      {s.perturbations}')
+    if s.measured_samples:
+        lines.append(f'measured-true:  RMS per joint: positions '
+                     f'{_values(s.measured_position_rms)} rad, velocities '
+                     f'{_values(s.measured_velocity_rms)} rad/s '
+                     f'({s.measured_samples} matched stamps)')
+    if s.estimator and (s.judged_on == TRUE or s.estimator != 'none'):
+        lines.append(f'estimator:      {s.estimator} (the controller\'s '
+                     f'estimator.kind)')
+    return lines
+
+
+def format_pushes(s: RunSummary) -> List[str]:
+    if not s.pushes:
+        return []
+    scheduled = sum(p.scheduled for p in s.pushes)
+    applied = ('' if s.pushes_applied is None else
+               f', {s.pushes_applied} applied (/sim/status pushes_applied)')
+    tol = s.balance.tolerance
+    before = ('' if s.upright_before_push is None else
+              f'; upright (within {tol:g} rad) from t = '
+              f'{s.upright_before_push:.3f} s to the first push')
+    lines = [f'pushes:         {len(s.pushes)} asked for, {scheduled} '
+             f'scheduled{applied}{before}']
+    for i, p in enumerate(s.pushes, 1):
+        head = (f'  push {i}:       {p.torque:g} N m for {p.duration:g} s on '
+                f'{p.joint}')
+        if not p.scheduled:
+            lines.append(f'{head}: NOT SCHEDULED ({p.message})')
+            continue
+        when = (f' at t = {p.time:.3f} s ({p.after_plan_end:g} s after the '
+                f"plan's end)" if p.time is not None else '')
+        if p.max_deviation is None:
+            lines.append(f'{head}{when}: the run ended before it')
+            continue
+        if not p.left_upright:
+            after = f'stayed within {tol:g} rad'
+        elif p.recovered:
+            after = f'recovered after {p.recovery_time:.3f} s'
+        else:
+            after = 'did not recover'
+        lines.append(f'{head}{when}: max deviation {p.max_deviation:.2g} '
+                     f'rad, {after}'
+                     + (f' (back within {tol:g} rad and stayed)'
+                        if p.left_upright and p.recovered else ''))
+    return lines
 
