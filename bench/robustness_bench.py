@@ -211,8 +211,11 @@ def simulate(robot, tracked, settings, case: Case, response_model: str):
 _WORKER = {}
 
 
-def _init(args_dict):
-    _WORKER.update(args_dict)
+def _init(names, settings, response_model, plans=None):
+    """A worker's robots and plans (from the cache) and settings."""
+    _WORKER.update(robots={r: robot_of(r) for r in names},
+                   plans=plans or {r: plan_for(r)[0] for r in names},
+                   settings=settings, response_model=response_model)
 
 
 def run_case(case: Case):
@@ -456,10 +459,8 @@ def main(argv=None) -> int:
                      f'goal level {s["level"]}, hold region '
                      f'{s["hold_region"]:g}: {s["message"]}')
         print(lines[-1], flush=True)
-    shared = dict(robots=robs, plans=plans, settings=settings,
-                  response_model=args.response_model)
+    shared = (robots, settings, args.response_model)
     if 'perf' in criteria:
-        _init(shared)
         for r in robots:
             T, X, U = simulate(robs[r], plans[r], settings,
                                Case(r, 'perf'), args.response_model)
@@ -476,9 +477,12 @@ def main(argv=None) -> int:
         print(f'{len(cases)} runs on {args.jobs} worker(s)', file=sys.stderr,
               flush=True)
         if args.jobs > 1:
-            ctx = multiprocessing.get_context('fork')
+            # spawned (numba's OpenMP layer in this process forbids fork),
+            # one thread each: --jobs is the CPU used
+            os.environ['NUMBA_NUM_THREADS'] = '1'
+            ctx = multiprocessing.get_context('spawn')
             with ctx.Pool(args.jobs, initializer=_init,
-                          initargs=(shared,)) as pool:
+                          initargs=shared) as pool:
                 for i, res in enumerate(pool.imap_unordered(
                         run_case, cases, chunksize=2)):
                     results.append(res)
@@ -487,7 +491,7 @@ def main(argv=None) -> int:
                               f'{time.perf_counter() - t0:.0f} s',
                               file=sys.stderr, flush=True)
         else:
-            _init(shared)
+            _init(*shared, plans=plans)
             results = [run_case(c) for c in cases]
         wall = time.perf_counter() - t0
         for r in robots:
