@@ -86,7 +86,8 @@ def resolve_config(robot: str, option: str = '--robot') -> Path:
         if candidate.is_file():
             return candidate.resolve()
     known = sorted({p.stem for d in dirs if d.is_dir()
-                    for p in d.glob('*.yaml')})
+                    for p in d.glob('*.yaml')}
+                   - ({REALISTIC} if option == '--robot' else set()))
     raise StartupError(f'{option}: no config for {robot!r}; known: {known}')
 
 
@@ -224,6 +225,9 @@ def _section(cfg, name):
 def _main(argv, stop: StopSignals) -> int:
     args = parse_args(argv)
     try:
+        if args.robot.lower() == REALISTIC:
+            raise StartupError(f'--robot {args.robot}: an overlay, not a '
+                               f'robot: give it with --realistic')
         config = resolve_config(args.robot)
     except StartupError as exc:
         print(f'tspfl_bringup: {exc}', file=sys.stderr)

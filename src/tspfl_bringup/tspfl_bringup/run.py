@@ -274,6 +274,9 @@ class ClosedLoopRun:
 
     def execute(self) -> RunSummary:
         a = self.args
+        names = list(self.robot.joint_names)
+        for spec in self.push_specs:       # a joint of this robot, or refused
+            spec.joint_name(names)
         self.spin_until(lambda: self.latest_state is not None,
                         a.startup_timeout, 'the simulator (/joint_states)')
         self.spin_until(lambda: self.controller_seen, a.startup_timeout,
