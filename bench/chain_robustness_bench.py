@@ -187,6 +187,8 @@ def main(argv=None) -> int:
                     help='rad/s, estimator.velocity_noise')
     ap.add_argument('--positions-only', action='store_true',
                     help='estimator.use_velocity false')
+    ap.add_argument('--disturbance', type=float, default=0.0,
+                    help='N m/sqrt(s), estimator.disturbance')
     args = ap.parse_args(argv)
     only = set(args.cases.split(',')) if args.cases else set()
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'],
@@ -202,7 +204,7 @@ def main(argv=None) -> int:
         kind=args.estimator, position_noise=args.position_noise,
         velocity_noise=args.velocity_noise,
         process_noise=args.process_noise,
-        use_velocity=not args.positions_only)
+        use_velocity=not args.positions_only, disturbance=args.disturbance)
     settings = CoreSettings(estimator=estimator, hold_dwell=args.dwell,
                             physics_step=PHYSICS_STEP)
     for pattern in args.robots.split(','):

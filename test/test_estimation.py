@@ -114,8 +114,38 @@ def test_the_low_pass_filters_and_none_passes_through():
     (dict(actuation_delay=-0.002), 'estimator.actuation_delay'),
     (dict(encoder_counts=-1), 'estimator.encoder_counts'),
     (dict(velocity_noise=float('nan')), 'estimator.velocity_noise'),
+    (dict(disturbance=-1.0), 'estimator.disturbance'),
 ])
 def test_bad_settings_are_refused_by_name(settings, name):
     with pytest.raises(ValueError, match=name.replace('.', r'\.')):
         StateEstimator(Robot.from_pattern('PA'), EstimatorSettings(
             **settings), PERIOD, STEP)
+
+
+def test_the_disturbance_is_estimated_on_a_plant_with_friction():
+    """Viscous friction the model does not know: the filter's disturbance
+    torque follows -b q' on every joint, and its velocities from the
+    positions alone stay well below the raw velocity noise."""
+    from tspfl_core.plant import Plant
+    robot = Robot.from_pattern('PA')
+    b = 0.05
+    sim = Simulator(robot, STEP, [0.8, 0.2], None,
+                    plant=Plant.make(robot, viscous=b),
+                    perturbations=Perturbations(seed=4, sensor=SensorSettings(
+                        velocity_noise=0.3)), period_steps=2)
+    est = StateEstimator(robot, EstimatorSettings(
+        kind='ekf', use_velocity=False, position_noise=1e-4,
+        process_noise=0.3, disturbance=2.0), PERIOD, STEP)
+    d_err, v_err, friction = [], [], []
+    for k in range(2000):
+        _, dqe = est.update(*sim.measured)
+        if k > 500:
+            d_err.append(est.disturbance + b * sim.dq)
+            v_err.append(dqe - sim.dq)
+            friction.append(b * sim.dq)
+        est.commanded(np.zeros(2))
+        sim.advance(np.zeros(2), 2)
+    assert rms(d_err) < 0.5 * rms(friction)
+    assert rms(v_err) < 0.1 * 0.3
+    assert StateEstimator(robot, EstimatorSettings(kind='ekf'), PERIOD,
+                          STEP).disturbance.tolist() == [0.0, 0.0]

@@ -114,6 +114,9 @@ PARAMETERS = [
     Param('estimator.process_noise', _E.process_noise, "rad/s^2, 'ekf': "
           'white joint acceleration the model does not explain (model '
           'error, friction, torque noise)', low=0.0, high=1e6),
+    Param('estimator.disturbance', _E.disturbance, "N m/sqrt(s), 'ekf': "
+          'drift of a torque per joint the model misses (estimated with '
+          'the state: friction, mass errors; 0 = none)', low=0.0, high=1e6),
     Param('estimator.measurement_delay', _E.measurement_delay, 's, known '
           'age of each joint state (whole control periods): predicted '
           'forward with the model', low=0.0, high=10.0),
@@ -197,6 +200,7 @@ def core_settings(p: Dict[str, Any]) -> CoreSettings:
             velocity_noise=float(p['estimator.velocity_noise']),
             encoder_counts=int(p['estimator.encoder_counts']),
             process_noise=float(p['estimator.process_noise']),
+            disturbance=float(p['estimator.disturbance']),
             measurement_delay=float(p['estimator.measurement_delay']),
             actuation_delay=float(p['estimator.actuation_delay'])),
         physics_step=float(p['estimator.physics_step']),

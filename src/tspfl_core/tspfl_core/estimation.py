@@ -21,6 +21,10 @@ measurement and the torques the controller commanded:
   look like to the model); the update takes the positions (standard
   deviation ``position_noise`` rad, at least the encoder's step / sqrt(12))
   and, with ``use_velocity``, the velocities (``velocity_noise`` rad/s).
+  With ``disturbance`` > 0 (N m/sqrt(s)) the filter also estimates a
+  torque per joint that the model misses (a random walk added to the
+  torque: friction, mass errors), so that the velocities it makes from
+  the positions are not biased by the model's errors.
 
 Delays: a measurement stamped t describes the state at t -
 ``measurement_delay``, and a command sent at t acts from t +
@@ -61,22 +65,24 @@ def _advance(q, dq, tau, dt, steps, inertia, beta, ggamma, s):
 def period_map_and_jacobian(q, dq, tau, dt, steps, inertia, beta, ggamma,
                             eps, F):
     """(q, dq) after ``steps`` RK4 steps of ``dt`` with tau held (new
-    arrays), and the (2n, 2n) Jacobian of that map in x = (q, q') by
-    central differences, into ``F``."""
+    arrays), and the Jacobian of that map by central differences into
+    ``F``: (2n, 2n) in x = (q, q'), or (2n, 3n) in (q, q', tau)."""
     n = q.shape[0]
     s = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
          np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)),
          np.empty(n))
     q1, dq1 = q.copy(), dq.copy()
     _advance(q1, dq1, tau, dt, steps, inertia, beta, ggamma, s)
-    for j in range(2 * n):
+    for j in range(F.shape[1]):
         for sign in (1.0, -1.0):
-            qp, dqp = q.copy(), dq.copy()
+            qp, dqp, tp = q.copy(), dq.copy(), tau.copy()
             if j < n:
                 qp[j] += sign * eps
-            else:
+            elif j < 2 * n:
                 dqp[j - n] += sign * eps
-            _advance(qp, dqp, tau, dt, steps, inertia, beta, ggamma, s)
+            else:
+                tp[j - 2 * n] += sign * eps
+            _advance(qp, dqp, tp, dt, steps, inertia, beta, ggamma, s)
             w = sign / (2.0 * eps)
             for i in range(n):
                 if sign > 0:
@@ -97,6 +103,7 @@ class EstimatorSettings:
     velocity_noise: float = 0.1         # rad/s, 'ekf' measurement std
     encoder_counts: int = 0             # counts per turn (0: none)
     process_noise: float = 5.0          # rad/s^2, 'ekf' acceleration std
+    disturbance: float = 0.0            # N m/sqrt(s), 'ekf' torque drift
     measurement_delay: float = 0.0      # s, whole control periods
     actuation_delay: float = 0.0        # s, whole control periods
 
@@ -109,6 +116,7 @@ class EstimatorSettings:
                 ('estimator.position_noise', self.position_noise, 0.0, 1.0),
                 ('estimator.velocity_noise', self.velocity_noise, 0.0, 1e3),
                 ('estimator.process_noise', self.process_noise, 0.0, 1e6),
+                ('estimator.disturbance', self.disturbance, 0.0, 1e6),
                 ('estimator.measurement_delay', self.measurement_delay, 0.0,
                  10.0),
                 ('estimator.actuation_delay', self.actuation_delay, 0.0,
@@ -159,24 +167,29 @@ class StateEstimator:
         n = self.n
         # sent commands, newest last: the last lag_m + lag_a + 1 of them
         self.sent: deque = deque(maxlen=self.lag_m + self.lag_a + 1)
-        self.F = np.empty((2 * n, 2 * n))
+        # the filter's state: (q, q') and, with a disturbance, a torque d
+        # per joint that the model misses (a random walk, added to tau)
+        self.with_d = settings.kind == 'ekf' and settings.disturbance > 0
+        dim = 3 * n if self.with_d else 2 * n
+        self.dim = dim
+        self.F = np.empty((2 * n, dim))
         h = self.period
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * settings.cutoff * h)
         # process noise of white acceleration over one period, per joint
         a2 = settings.process_noise ** 2
         G = np.array([[h ** 4 / 4, h ** 3 / 2], [h ** 3 / 2, h ** 2]]) * a2
-        self.Qp = np.zeros((2 * n, 2 * n))
+        self.Qp = np.zeros((dim, dim))
         for i in range(n):
             self.Qp[np.ix_([i, n + i], [i, n + i])] = G
+        if self.with_d:
+            self.Qp[2 * n:, 2 * n:] = np.eye(n) * settings.disturbance ** 2 * h
         step = (2 * math.pi / settings.encoder_counts
                 if settings.encoder_counts else 0.0)
         r_q = max(settings.position_noise ** 2, step ** 2 / 12.0)
-        if settings.use_velocity:
-            self.H = np.eye(2 * n)
-            self.R = np.diag([r_q] * n + [settings.velocity_noise ** 2] * n)
-        else:
-            self.H = np.hstack([np.eye(n), np.zeros((n, n))])
-            self.R = np.diag([r_q] * n)
+        rows = 2 * n if settings.use_velocity else n
+        self.H = np.eye(rows, dim)
+        self.R = np.diag(([r_q] * n + [settings.velocity_noise ** 2] * n)
+                         [:rows])
         self.reset()
 
     def reset(self) -> None:
@@ -195,17 +208,23 @@ class StateEstimator:
             np.zeros(self.n)
 
     def _step(self, x, tau, F=None):
+        """The state one period on with the torque ``tau`` (plus the
+        disturbance, when estimated); ``F`` (2n, dim) gets the Jacobian of
+        (q, q') in the filter's state."""
         c = self.chain
         n = self.n
+        d = x[2 * n:]
+        if d.size:
+            tau = tau + d
         if F is None:
-            q, dq = rk4_steps(c, x[:n], x[n:], tau, self.physics_step,
+            q, dq = rk4_steps(c, x[:n], x[n:2 * n], tau, self.physics_step,
                               self.substeps)
-            return np.concatenate((q, dq))
-        q, dq = period_map_and_jacobian(
-            x[:n].copy(), x[n:].copy(), np.ascontiguousarray(tau, float),
-            self.physics_step, self.substeps, c.inertia, c.beta, c.ggamma,
-            JACOBIAN_EPS, F)
-        return np.concatenate((q, dq))
+        else:
+            q, dq = period_map_and_jacobian(
+                x[:n].copy(), x[n:2 * n].copy(),
+                np.ascontiguousarray(tau, float), self.physics_step,
+                self.substeps, c.inertia, c.beta, c.ggamma, JACOBIAN_EPS, F)
+        return np.concatenate((q, dq, d))
 
     def update(self, q, dq) -> Tuple[np.ndarray, np.ndarray]:
         """The measurement of this period in, the estimate of the state
@@ -225,7 +244,7 @@ class StateEstimator:
         lags = self.lag_m + self.lag_a
         for i in range(lags):
             x = self._step(x, self._sent(lags - i))
-        self.estimate = (x[:n].copy(), x[n:].copy())
+        self.estimate = (x[:n].copy(), x[n:2 * n].copy())
         return self.estimate
 
     def commanded(self, tau) -> None:
@@ -243,29 +262,44 @@ class StateEstimator:
             self.x = x
         else:
             self.x = self.x + a * (x - self.x)
-        return self.x
+        return self.x.copy()
 
     def _ekf(self, q, dq):
-        n = self.n
+        n, dim = self.n, self.dim
         z = np.concatenate((q, dq)) if self.s.use_velocity else q
         if self.x is None:
-            x = np.concatenate((q, dq if self.s.use_velocity
-                                else np.zeros(n)))
-            # unmeasured velocities: 1 rad/s to begin with
-            P = np.diag(np.concatenate((np.diag(self.R)[:n], np.diag(
-                self.R)[n:] if self.s.use_velocity else np.ones(n))))
+            x = np.zeros(dim)
+            x[:n] = q
+            # unmeasured velocities: 1 rad/s to begin with; the disturbance
+            # as large as one second of its drift
+            p0 = np.ones(dim)
+            p0[:n] = np.diag(self.R)[:n]
+            if self.s.use_velocity:
+                x[n:2 * n] = dq
+                p0[n:2 * n] = np.diag(self.R)[n:]
+            p0[2 * n:] = self.s.disturbance ** 2
+            P = np.diag(p0)
         else:
             # over the period that ended at the measurement's own time the
             # command sent lag_m + lag_a + 1 periods ago acted
             x = self._step(self.x, self._sent(self.lag_m + self.lag_a + 1),
                            self.F)
-            F = self.F
+            F = np.eye(dim)
+            F[:2 * n] = self.F
             P = F @ self.P @ F.T + self.Qp
         H, R = self.H, self.R
         S = H @ P @ H.T + R
         Kg = np.linalg.solve(S, H @ P).T
         x = x + Kg @ (z - H @ x)
-        IKH = np.eye(2 * n) - Kg @ H
+        IKH = np.eye(dim) - Kg @ H
         P = IKH @ P @ IKH.T + Kg @ R @ Kg.T
         self.x, self.P = x, 0.5 * (P + P.T)
-        return self.x
+        return self.x.copy()
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The estimated torque (n,) N m the model misses (zeros without
+        it)."""
+        if self.with_d and self.x is not None:
+            return self.x[2 * self.n:].copy()
+        return np.zeros(self.n)
