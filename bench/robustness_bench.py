@@ -9,14 +9,16 @@ every run then drives ``ControllerCore`` (the controller node's logic:
 the plan's TVLQR, then the hold LQR at the top) in lockstep with
 ``tspfl_core.simulator.Simulator`` at RealAIGym's 2 ms RK4 step (physics
 step 0.002 s, one step per control period), the plant built from
-RealAIGym's parameters (bench/realaigym.py). One controller
-configuration for every run: it is never told a run's noise, delay or
-parameters.
+RealAIGym's parameters (bench/realaigym.py). The controller is configured
+as the controller node is from the same file (its controller: section:
+the estimator, the hold region), one configuration for every run of a
+robot: it is never told a run's noise, delay or parameters.
 
     python bench/robustness_bench.py --quick
     python bench/robustness_bench.py --robots acrobot,pendubot --jobs 2
     python bench/robustness_bench.py --robots pendubot --criteria perf,delay
-    python bench/robustness_bench.py --estimator ekf --hold-dwell 0.05
+    python bench/robustness_bench.py --estimator none --hold-dwell 0.05
+    python bench/robustness_bench.py --est use_velocity=true
     python bench/robustness_bench.py --check
 
 Criteria: perf (the v2 performance score), model (10 parameters x 21
@@ -124,37 +126,64 @@ class Case:
     seed: int = 0
 
 
-def core_settings(estimator: str, hold_dwell: float, est_kw: dict):
-    """The controller's CoreSettings: the node's defaults at a 2 ms period,
-    and the estimator and hold dwell where CoreSettings has them."""
-    from tspfl_controller.controller_core import CoreSettings
-    names = {f.name for f in dataclasses.fields(CoreSettings)}
-    kw = dict(control_period=rg.DT, target_period=0.0)
-    if 'estimator' in names:
-        from tspfl_core.estimation import EstimatorSettings
-        kw['estimator'] = EstimatorSettings(kind=estimator, **est_kw)
-    elif estimator != 'none':
-        raise SystemExit(f'--estimator {estimator}: this ControllerCore has '
-                         f'no estimator setting yet')
-    if 'physics_step' in names:
-        kw['physics_step'] = rg.DT
-    if 'hold_dwell' in names:
-        kw['hold_dwell'] = hold_dwell
-    elif hold_dwell:
-        raise SystemExit('--hold-dwell: this ControllerCore has no '
-                         'hold_dwell setting yet')
-    return CoreSettings(**kw)
+def controller_settings(name: str, estimator: str = '', est_kw=None,
+                        hold_dwell=None):
+    """(CoreSettings, TrackingGains) as the controller node makes them from
+    config/<name>.yaml (its defaults, then the file's '/**' and controller
+    sections) at RealAIGym's 2 ms period and physics step; ``estimator``
+    (a kind), ``est_kw`` (EstimatorSettings fields) and ``hold_dwell``
+    override the file."""
+    from tspfl_controller import controller_parameters as cp
+    p = {prm.name: prm.default for prm in cp.PARAMETERS}
+    cfg = config_of(name)
+    for section in ('/**', 'controller'):
+        p.update(cfg.get(section, {}).get('ros__parameters', {}))
+    p.update({'control_period': rg.DT, 'target_period': 0.0,
+              'estimator.physics_step': rg.DT})
+    if estimator:
+        p['estimator.kind'] = estimator
+    for key, value in (est_kw or {}).items():
+        p[f'estimator.{key}'] = value
+    if hold_dwell is not None:
+        p['hold.dwell'] = hold_dwell
+    return cp.core_settings(p), cp.tracking_gains(p)
+
+
+def estimator_overrides(items) -> dict:
+    """{field: value} from ['name=value', ...], typed as EstimatorSettings'
+    defaults; ValueError naming the item."""
+    from tspfl_core.estimation import EstimatorSettings
+    defaults = {f.name: f.default
+                for f in dataclasses.fields(EstimatorSettings)}
+    out = {}
+    for item in items:
+        name, sep, text = item.partition('=')
+        if not sep or name not in defaults or name == 'kind':
+            raise ValueError(f'{item!r}: not NAME=VALUE with NAME one of '
+                             f'{sorted(set(defaults) - {"kind"})}')
+        d = defaults[name]
+        if isinstance(d, bool):
+            if text.lower() not in ('true', 'false'):
+                raise ValueError(f'{item!r}: {name} is true or false')
+            out[name] = text.lower() == 'true'
+        else:
+            try:
+                out[name] = type(d)(text)
+            except ValueError:
+                raise ValueError(f'{item!r}: {name} is a '
+                                 f'{type(d).__name__}') from None
+    return out
 
 
 def simulate(robot, tracked, settings, case: Case, response_model: str):
-    """(T, X, U) of one 10 s run: X (5001, 4) the true states, U (5000, 2)
+    """(T, X, U) of one 10 s run with the controller's ``settings``
+    (CoreSettings, TrackingGains): X (5001, 4) the true states, U (5000, 2)
     the torque applied over each step (pulses included)."""
     from tspfl_controller.controller_core import ControllerCore
     from tspfl_controller.supervision import ReplanSettings
     from tspfl_core.perturbation import (ActuatorSettings, Perturbations,
                                          Push, SensorSettings)
     from tspfl_core.simulator import Simulator
-    from tspfl_core.tracking import TrackingGains
     p = rg.PARAMS
     sensor, actuator, pulses, k_resp = {}, {}, [], 1.0
     c = case.criterion
@@ -181,8 +210,7 @@ def simulate(robot, tracked, settings, case: Case, response_model: str):
         if robot.spec.pattern[pulse.joint] == 'A':
             sim.push(Push(pulse.joint, pulse.amplitude, pulse.center,
                           pulse.sigma, 'gaussian'))
-    core = ControllerCore(robot, settings, TrackingGains(),
-                          ReplanSettings(enabled=False))
+    core = ControllerCore(robot, *settings, ReplanSettings(enabled=False))
     own_response = c == 'response' and response_model == 'realaigym'
     limits = robot.torque_limits
     X = np.empty((rg.STEPS + 1, 4))
@@ -225,7 +253,7 @@ def run_case(case: Case):
     tracked = w['plans'][case.robot]
     t0 = time.perf_counter()
     try:
-        _, X, _ = simulate(robot, tracked, w['settings'], case,
+        _, X, _ = simulate(robot, tracked, w['settings'][case.robot], case,
                            w['response_model'])
         final = X[-1]
     except Exception as exc:        # a diverged integration: a failure
@@ -409,17 +437,19 @@ def main(argv=None) -> int:
                     help='every 4th value, 3 repetitions, 10 pulse profiles')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--seed', type=int, default=1)
-    ap.add_argument('--estimator', default='none',
-                    choices=('none', 'lowpass', 'ekf'))
-    ap.add_argument('--hold-dwell', type=float, default=0.0,
+    ap.add_argument('--estimator', default='',
+                    choices=('', 'none', 'lowpass', 'ekf'),
+                    help="the controller's estimator.kind (default: the "
+                         "robot's config file's)")
+    ap.add_argument('--hold-dwell', type=float, default=None,
                     help='s outside the hold region before the controller '
-                         'leaves balancing (CoreSettings.hold_dwell)')
-    ap.add_argument('--est-velocity-noise', type=float, default=None,
-                    help="rad/s, the estimator's velocity noise (default: "
-                         "EstimatorSettings')")
-    ap.add_argument('--est-process-noise', type=float, default=None,
-                    help="rad/s^2, the EKF's process noise (default: "
-                         "EstimatorSettings')")
+                         'leaves balancing (hold.dwell; default: the '
+                         "robot's config file's)")
+    ap.add_argument('--est', action='append', default=[],
+                    metavar='NAME=VALUE',
+                    help='an EstimatorSettings field (the estimator.* '
+                         'parameter without its prefix), e.g. '
+                         'use_velocity=false, disturbance=2; repeatable')
     ap.add_argument('--response-model', default='realaigym',
                     choices=('realaigym', 'tspfl'),
                     help="torque response: RealAIGym's on the torque applied "
@@ -440,14 +470,18 @@ def main(argv=None) -> int:
         if c != 'perf' and c not in rg.CRITERIA:
             ap.error(f'--criteria: {c!r} is not perf or one of '
                      f'{list(rg.CRITERIA)}')
-    est_kw = {}
-    if args.est_velocity_noise is not None:
-        est_kw['velocity_noise'] = args.est_velocity_noise
-    if args.est_process_noise is not None:
-        est_kw['process_noise'] = args.est_process_noise
-    settings = core_settings(args.estimator, args.hold_dwell, est_kw)
+    try:
+        est_kw = estimator_overrides(args.est)
+    except ValueError as exc:
+        ap.error(f'--est: {exc}')
+    settings = {r: controller_settings(r, args.estimator, est_kw,
+                                       args.hold_dwell) for r in robots}
     lines = header_lines(argv)
-    lines.append(f'controller: ControllerCore, {settings}; re-planning off')
+    for r in robots:
+        lines.append(f'{r} controller (config/{r}.yaml, re-planning off): '
+                     f'{settings[r][0].estimator}; hold region '
+                     f'{settings[r][0].hold_region}, dwell '
+                     f'{settings[r][0].hold_dwell:g} s')
     print('\n'.join(lines), flush=True)
     plans, robs, summaries = {}, {}, {}
     for r in robots:
@@ -462,7 +496,7 @@ def main(argv=None) -> int:
     shared = (robots, settings, args.response_model)
     if 'perf' in criteria:
         for r in robots:
-            T, X, U = simulate(robs[r], plans[r], settings,
+            T, X, U = simulate(robs[r], plans[r], settings[r],
                                Case(r, 'perf'), args.response_model)
             # RealAIGym's CSV rows: the last state dropped
             c = rg.performance_criteria(T[:-1], X[:-1], U)

@@ -32,6 +32,16 @@ planner:
     refine.guesses: [linear, search]  # warm starts tried in order
     refine.linear_duration: 4.0       # s, horizon of the straight-line guess (the benchmark runs 10 s)
 
+# The controller's estimator (docs/design.md, State estimation): an EKF on
+# the chain's dynamics fed the positions alone, its velocities made by the
+# model from them. Velocity noise then never reaches the law, and the
+# acrobot's elbow LQR (high rate gains) is the law most hurt by it
+# (bench/robustness_bench.py measures both choices).
+controller:
+  ros__parameters:
+    estimator.kind: ekf
+    estimator.use_velocity: false
+
 sim:
   ros__parameters:
     use_sim_time: false           # the simulator is the clock

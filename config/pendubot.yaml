@@ -32,6 +32,15 @@ planner:
     refine.guesses: [linear, search]  # warm starts tried in order
     refine.linear_duration: 4.0       # s, horizon of the straight-line guess (the benchmark runs 10 s)
 
+# The controller's estimator (docs/design.md, State estimation): an EKF on
+# the chain's dynamics fed positions and velocities. Against the
+# positions-only filter it keeps the pendubot balanced under longer
+# delays and more pulses, and velocity noise hurts it little
+# (bench/robustness_bench.py measures both choices).
+controller:
+  ros__parameters:
+    estimator.kind: ekf
+
 sim:
   ros__parameters:
     use_sim_time: false           # the simulator is the clock
