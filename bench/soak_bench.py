@@ -81,6 +81,8 @@ def main(argv=None) -> int:
     if args.domain:
         env['ROS_DOMAIN_ID'] = str(args.domain)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # an empty plan library: every request is planned, not looked up
+    env['TSPFL_PLAN_LIBRARY'] = tempfile.mkdtemp(prefix='tspfl_soak_library_')
     with open(out_path, 'wb') as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
                                 cwd=REPO, start_new_session=True, env=env)

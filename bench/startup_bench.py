@@ -222,6 +222,8 @@ def main(argv=None):
     os.environ.update(ROS_DOMAIN_ID=str(args.domain),
                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     tmp = Path(tempfile.mkdtemp(prefix='tspfl_startup_'))
+    # an empty plan library: the first request is planned, not looked up
+    env['TSPFL_PLAN_LIBRARY'] = str(tmp / 'plan_library')
     if args.cache == 'cold':
         env['NUMBA_CACHE_DIR'] = str(tmp / 'numba_cache')
     import rclpy

@@ -147,8 +147,11 @@ def no_process_left_behind():
 
 @pytest.fixture
 def launch(ros_env, tmp_path) -> Launcher:
-    """Start processes in ``ros_env``; all are stopped (SIGINT, then SIGKILL) at teardown."""
-    launcher = Launcher(ros_env, log_dir=tmp_path / 'logs', cwd=REPO)
+    """Start processes in ``ros_env``; all are stopped (SIGINT, then SIGKILL) at teardown.
+    Each test's planners keep their plan library in the test's own directory: a plan
+    from another test (or run) never answers this test's request."""
+    env = dict(ros_env, TSPFL_PLAN_LIBRARY=str(tmp_path / 'plan_library'))
+    launcher = Launcher(env, log_dir=tmp_path / 'logs', cwd=REPO)
     yield launcher
     launcher.stop_all()
 

@@ -72,6 +72,20 @@ def test_plan_over_dds_is_verified(launch, tmp_path):
     assert line and line.group(1) == 'PA'
     assert int(line.group(2)) == len(plan['time'])
     assert int(line.group(3)) == plan['seed']
+    # the same request again is answered from the plan library: the first
+    # answer (its planning time and stamp aside)
+    again = tmp_path / 'again.json'
+    c = client(launch, '--seed', '1', '--save', str(again), name='again')
+    assert c.wait(timeout=120.0) == 0, c.describe() + planner.describe()
+    assert 'from the plan library (planned in ' in c.output(), c.output()
+    second = json.loads(again.read_text())
+
+    def comparable(p):
+        p = {k: v for k, v in p.items() if k not in ('header', 'stamp')}
+        p['statistics'] = {k: v for k, v in p['statistics'].items()
+                           if 'time' not in k}
+        return p
+    assert comparable(second) == comparable(plan)
     # a later request with another outcome (a re-plan that fails, say) gets
     # its own answer: once, the node's log call raised on the change of
     # severity and every answer after a success became ERROR_INTERNAL

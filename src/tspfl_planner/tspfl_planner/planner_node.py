@@ -12,7 +12,9 @@ word). The batch kernels release the GIL.
 The node keeps the parameters (``planner_parameters``, applied from the
 next request on when set at run time), the service and action wiring and
 the conversion to messages; a request's fields are checked by
-``requests.options_for`` and planned by ``planning.plan_swing_up``.
+``requests.options_for`` and planned by ``planning.plan_swing_up``, or
+answered from the plan library (``library``) when the same request was
+planned before.
 
 The action sends feedback every ``FEEDBACK_PERIOD`` s (``progress.
 ProgressRelay``); a cancelled goal stops the search within a piece of a
@@ -36,6 +38,7 @@ from tspfl_msgs.srv import PlanSwingUp
 from tspfl_core import kernels
 from tspfl_core.model import Robot
 from tspfl_planner.busy import BusySlot
+from tspfl_planner.library import PlanLibrary, library_dir, plan_key
 from tspfl_planner.planner_parameters import (  # noqa: F401 (NODE_DEFAULTS:
     NODE_DEFAULTS, PLANNER_PARAMETERS, NodeOptions, node_options)  # helpers)
 from tspfl_planner.planning import (ERROR_BUSY, ERROR_INTERNAL,
@@ -66,6 +69,8 @@ class PlannerNode(Node):
         self._values = declare(self, PLANNER_PARAMETERS)
         self.options: NodeOptions = node_options(self._values)
         watch(self, PLANNER_PARAMETERS, self._apply)
+        self.library = PlanLibrary(library_dir(),
+                                   self.options.library_capacity)
         self.publisher = self.create_publisher(SwingUpPlan, 'plan',
                                                latched())
         # compile before serving: a request is answered as fast as the next
@@ -188,13 +193,22 @@ class PlannerNode(Node):
             self.get_logger().warning(resp.message)
             return resp
         self.get_logger().info(describe(request))
-        outcome = plan_swing_up(self.robot, request.q0, request.dq0,
-                                request.search, seed=request.seed,
-                                verify=node.verify, params=self.chain,
-                                should_stop=should_stop,
-                                attempts=node.attempts, balance=node.balance,
-                                log=self.get_logger().info,
-                                progress=progress)
+        key = plan_key(self.robot, request.q0, request.dq0, request.search,
+                       request.seed, node.verify, node.balance,
+                       node.attempts) if node.library else None
+        self.library.capacity = node.library_capacity
+        outcome = self.library.answer(key) if key else None
+        if outcome is None:
+            outcome = plan_swing_up(self.robot, request.q0, request.dq0,
+                                    request.search, seed=request.seed,
+                                    verify=node.verify, params=self.chain,
+                                    should_stop=should_stop,
+                                    attempts=node.attempts,
+                                    balance=node.balance,
+                                    log=self.get_logger().info,
+                                    progress=progress)
+            if key:
+                self.library.put(key, outcome)
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message

@@ -237,6 +237,12 @@ PLANNER_PARAMETERS: Tuple[Param, ...] = (
     *_group('refine', ShootingOptions(), REFINE),
     *_group('refine', RefineOptions(), REFINE),
     *_group('balance', BalanceOptions(), BALANCE),
+    Param('library.enabled', True, 'answer a request the plan library has '
+          'seen (same robot, start, settings and seed) with its kept plan '
+          'at once; verified plans are kept in memory and under '
+          '$TSPFL_CACHE_DIR/plans', read_only=False),
+    Param('library.capacity', 32, 'plans the library keeps (the newest)',
+          low=1, high=100000, read_only=False),
 )
 
 
@@ -248,6 +254,8 @@ class NodeOptions:
     balance: BalanceOptions
     seed: int
     attempts: int
+    library: bool = True            # answer repeated requests from it
+    library_capacity: int = 32
 
 
 _PREFIXES = ('search.', 'goal.', 'verify.', 'feedback.', 'refine.',
@@ -312,7 +320,12 @@ def node_options(values: Mapping[str, Any]) -> NodeOptions:
         raise ValueError(f'seed: must be in [0, {MAX_SEED}], got {seed}')
     if not 1 <= attempts <= 100:
         raise ValueError(f'attempts: must be in [1, 100], got {attempts}')
-    return NodeOptions(search, verify, balance, seed, attempts)
+    capacity = int(values.get('library.capacity', 32))
+    if not 1 <= capacity <= 100000:
+        raise ValueError(f'library.capacity: must be in [1, 100000], got '
+                         f'{capacity}')
+    return NodeOptions(search, verify, balance, seed, attempts,
+                       bool(values.get('library.enabled', True)), capacity)
 
 
 def default_values() -> Dict[str, Any]:
