@@ -73,12 +73,18 @@ def robot_of(name: str):
                            torque_limit=s['robot.torque_limit']))
 
 
-def plan_for(name: str, log=print):
+def plan_for(name: str, log=print, feedback: str = 'joint_torque'):
     """(TrackedPlan, summary): the robot's goal-level-4 plan as the
     controller reads it from /plan, planned as the planner node plans a
-    request with config/<name>.yaml (cached by the file's content)."""
+    request with config/<name>.yaml (cached by the file's content).
+
+    ``feedback``: 'joint_torque', the balanced plan's own TVLQR on the
+    actuated torques, or 'task_acceleration', the same plan tracked by
+    the task-space PFL law with the planner's TVLQR on the task
+    acceleration (tspfl_planner.feedback; the hold at the end is the
+    same)."""
     text = (ROOT / 'config' / f'{name}.yaml').read_bytes()
-    key = hashlib.sha256(text).hexdigest()[:16]
+    key = hashlib.sha256(text + feedback.encode()).hexdigest()[:16]
     path = CACHE / f'{name}-{key}.pkl'
     if path.exists():
         with open(path, 'rb') as f:
@@ -99,11 +105,21 @@ def plan_for(name: str, log=print):
     wall = time.perf_counter() - t0
     if not out.success or out.plan is None:
         raise SystemExit(f'{name}: no verified plan: {out.message}')
+    if feedback == 'task_acceleration':
+        from tspfl_planner.feedback import design_feedback
+        plan, v = out.plan, opts.verify
+        plan.trajectory.feedback_gains = design_feedback(
+            robot, plan.trajectory, plan.task, v.gains,
+            period=v.control_period, physics_step=v.fine_step,
+            options=v.feedback)
+        plan.trajectory.feedback_period = v.control_period
+        plan.feedback_kind = feedback
     msg = plan_to_msg(robot, out, seed=out.seed, header=Header(),
                       verify_step=opts.verify.fine_step,
                       segment_tolerance=opts.verify.segment_tolerance)
     tracked = reference_from_msg(robot, msg)
     summary = dict(level=int(out.level), duration=float(out.plan.duration),
+                   feedback=feedback, task=out.plan.task,
                    planning_time=wall, message=out.message,
                    hold_region=float(tracked.hold.region))
     CACHE.mkdir(mode=0o700, exist_ok=True)
@@ -239,10 +255,10 @@ def simulate(robot, tracked, settings, case: Case, response_model: str):
 _WORKER = {}
 
 
-def _init(names, settings, response_model, plans=None):
-    """A worker's robots and plans (from the cache) and settings."""
+def _init(names, settings, response_model, plans):
+    """A worker's robots, plans and settings."""
     _WORKER.update(robots={r: robot_of(r) for r in names},
-                   plans=plans or {r: plan_for(r)[0] for r in names},
+                   plans=plans,
                    settings=settings, response_model=response_model)
 
 
@@ -454,6 +470,11 @@ def main(argv=None) -> int:
                     choices=('realaigym', 'tspfl'),
                     help="torque response: RealAIGym's on the torque applied "
                          "last, or tspfl_core.perturbation.Actuator's")
+    ap.add_argument('--feedback', default='joint_torque',
+                    choices=('joint_torque', 'task_acceleration'),
+                    help="the plan's feedback: its joint-torque TVLQR, or "
+                         'the task-space PFL law with a TVLQR on the task '
+                         'acceleration')
     ap.add_argument('--check', action='store_true',
                     help='recompute the published scores and exit')
     ap.add_argument('--out', default='',
@@ -487,13 +508,15 @@ def main(argv=None) -> int:
     for r in robots:
         robs[r] = robot_of(r)
         plans[r], summaries[r] = plan_for(
-            r, log=lambda m: print(m, file=sys.stderr))
+            r, log=lambda m: print(m, file=sys.stderr),
+            feedback=args.feedback)
         s = summaries[r]
         lines.append(f'{r} ({robs[r].pattern}): plan {s["duration"]:.2f} s, '
-                     f'goal level {s["level"]}, hold region '
+                     f'goal level {s["level"]}, task {s["task"]}, tracked '
+                     f'with {s["feedback"]} feedback, hold region '
                      f'{s["hold_region"]:g}: {s["message"]}')
         print(lines[-1], flush=True)
-    shared = (robots, settings, args.response_model)
+    shared = (robots, settings, args.response_model, plans)
     if 'perf' in criteria:
         for r in robots:
             T, X, U = simulate(robs[r], plans[r], settings[r],
@@ -525,7 +548,7 @@ def main(argv=None) -> int:
                               f'{time.perf_counter() - t0:.0f} s',
                               file=sys.stderr, flush=True)
         else:
-            _init(*shared, plans=plans)
+            _init(*shared)
             results = [run_case(c) for c in cases]
         wall = time.perf_counter() - t0
         for r in robots:

@@ -42,7 +42,8 @@ PERIOD_NS = 1_000_000          # sim:publish_period:=0.001
 def real_run(ros_env, tmp_path_factory):
     base = tmp_path_factory.mktemp('real_run')
     bag = base / 'pa_run'
-    launcher = Launcher(ros_env, log_dir=base / 'logs', cwd=REPO)
+    launcher = Launcher(dict(ros_env, TSPFL_PLAN_LIBRARY=str(base / 'plans')),
+                        log_dir=base / 'logs', cwd=REPO)
     try:
         proc = launcher.command(
             [BRINGUP, '--robot', 'pa', '--seed', '1', '--duration', '3', '--bag', bag,

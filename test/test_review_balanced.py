@@ -31,7 +31,8 @@ BRINGUP = VENV / 'lib' / 'tspfl_bringup' / 'tspfl_bringup'
 def test_balanced_acrobot_run_holds_upright_and_its_joint_states_check_out(
         ros_env, tmp_path):
     bag, run_json = tmp_path / 'pa_balanced', tmp_path / 'run.json'
-    launcher = Launcher(ros_env, log_dir=tmp_path / 'logs', cwd=REPO)
+    launcher = Launcher(dict(ros_env, TSPFL_PLAN_LIBRARY=str(tmp_path / 'plans')),
+                        log_dir=tmp_path / 'logs', cwd=REPO)
     try:
         proc = launcher.command(
             [BRINGUP, '--robot', 'pa', '--goal-level', '4', '--hold', '10',
