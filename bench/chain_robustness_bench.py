@@ -51,11 +51,14 @@ HOLD_TIME = 10.0          # s simulated after the plan
 UPRIGHT = 0.3             # rad, every link, and rad/s, every joint, at the end
 
 
-def balanced_plan(pattern: str):
+def balanced_plan(pattern: str, max_joint_speed: float = 0.0):
     """The robot's balanced plan from hanging at rest as the controller
-    receives it (a TrackedPlan), planned once and cached."""
+    receives it (a TrackedPlan), planned once and cached; with
+    ``max_joint_speed`` > 0 (rad/s) the refinement bounds every |q_i'|
+    (refine.max_joint_speed)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f'balanced_{pattern.lower()}_seed1.pickle'
+    tail = f'_speed{max_joint_speed:g}' if max_joint_speed > 0 else ''
+    path = CACHE / f'balanced_{pattern.lower()}_seed1{tail}.pickle'
     if path.exists():
         return pickle.loads(path.read_bytes())
     sys.path.insert(0, str(ROOT / 'bench'))
@@ -68,6 +71,9 @@ def balanced_plan(pattern: str):
     robot = Robot.from_pattern(pattern)
     balance = node_options({**default_values(),
                             **planner_params(pattern)}).balance
+    if max_joint_speed > 0:
+        balance = replace(balance, refine=replace(
+            balance.refine, max_joint_speed=max_joint_speed))
     verify = VerifyOptions()
     z = np.zeros(robot.n)
     t0 = time.perf_counter()
@@ -187,6 +193,9 @@ def main(argv=None) -> int:
                     help='rad/s, estimator.velocity_noise')
     ap.add_argument('--positions-only', action='store_true',
                     help='estimator.use_velocity false')
+    ap.add_argument('--max-joint-speed', type=float, default=0.0,
+                    help="rad/s, the plan's bound on every |q_i'| "
+                         '(refine.max_joint_speed; 0: none)')
     ap.add_argument('--disturbance', type=float, default=0.0,
                     help='N m/sqrt(s), estimator.disturbance')
     args = ap.parse_args(argv)
@@ -209,9 +218,11 @@ def main(argv=None) -> int:
                             physics_step=PHYSICS_STEP)
     for pattern in args.robots.split(','):
         robot = Robot.from_pattern(pattern)
-        tracked = balanced_plan(pattern)
+        tracked = balanced_plan(pattern, args.max_joint_speed)
+        fastest = float(np.max(np.abs(tracked.trajectory.dq)))
         print(f'\n{pattern}: plan {tracked.trajectory.duration:.2f} s, '
-              f'estimator {estimator}, dwell {args.dwell:g} s')
+              f'fastest joint {fastest:.1f} rad/s, estimator {estimator}, '
+              f'dwell {args.dwell:g} s')
         print(f'  {"case":44s} {"ok":>3s} {"dev rad":>9s} {"speed":>8s}')
         passed = {}
         for crit, label, plant, pert, pushes in cases(robot, only):
