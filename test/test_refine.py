@@ -136,7 +136,7 @@ def test_linear_guess_runs_from_start_to_end():
     assert np.allclose(gx[0, :2], 0) and np.allclose(gx[-1, :2], [np.pi, 0])
 
 
-def _acrobot_balanced(**kw):
+def _acrobot_balanced(max_joint_speed=0.0, **kw):
     kw.setdefault('max_time', 900.0)     # a budget, not a time test
     from tspfl_planner.balanced import BalanceOptions
     from tspfl_core.goals import GoalSpec
@@ -146,7 +146,8 @@ def _acrobot_balanced(**kw):
     opts = SearchOptions().with_overrides(
         task='theta_com', action_half_width=(1.5,), depth_limit=200,
         goal=GoalSpec(level=LEVEL_BALANCED), **kw)
-    balance = BalanceOptions(refine=RefineOptions(guesses=('linear',)))
+    balance = BalanceOptions(refine=RefineOptions(
+        guesses=('linear',), max_joint_speed=max_joint_speed))
     return robot, plan_swing_up(robot, np.zeros(2), np.zeros(2), opts,
                                 seed=1, balance=balance)
 
@@ -184,3 +185,31 @@ def test_balanced_request_with_too_short_a_budget_says_so():
     assert not out.success
     assert out.code in (ERROR_TIMEOUT, ERROR_NO_PLAN)
     assert 'refinement failed' in out.message or 'budget' in out.message
+
+
+def test_a_joint_speed_bound_holds_in_the_verifiers_resimulation():
+    """refine.max_joint_speed bounds the knots; the segment check's own
+    1 ms Pinocchio re-integration of the plan keeps every joint within it
+    too (the plan refined again from itself where a joint overshot between
+    knots), and the plan still balances. Unbounded, the same request's
+    joints go faster than the bound, so the bound is what keeps them."""
+    bound = 10.0
+    robot, free = _acrobot_balanced()
+    assert free.success and free.segments.max_speed > 1.2 * bound
+    robot, out = _acrobot_balanced(max_joint_speed=bound)
+    assert out.success, out.message
+    seg = out.segments
+    assert seg.ok and seg.speed_ok
+    assert seg.max_speed <= bound * (1 + 1e-3)
+    assert np.max(np.abs(out.plan.trajectory.dq)) <= bound * (1 + 1e-3)
+    assert f'bound {bound:g}' in seg.message
+    assert out.closed_loop.level == LEVEL_BALANCED
+
+
+def test_the_segment_check_refuses_a_joint_over_the_bound():
+    from tspfl_planner.verify import verify_segments
+    robot, out = _acrobot_balanced()
+    fastest = out.segments.max_speed
+    seg = verify_segments(robot, out.plan, max_joint_speed=0.9 * fastest)
+    assert not seg.ok and not seg.speed_ok
+    assert f'a joint reaches {fastest:.2f} rad/s > the bound' in seg.message

@@ -8,7 +8,12 @@ straight line listed before it converges). Then the same checks as any
 plan:
 
 (a) segments: each 20 ms interval re-integrated at 1 ms from its knot
-    reproduces the next knot (verify.verify_segments);
+    reproduces the next knot (verify.verify_segments); with
+    ``refine.max_joint_speed`` every joint at every step of that
+    re-integration is within the bound. The refinement bounds the knots;
+    between them a joint can go faster, so a plan over the bound is
+    refined again from itself with the knots' bound lowered by the
+    overshoot (at most ``SPEED_PASSES`` times);
 (b) closed loop: the controller's laws on the simulator's physics. Along
     the plan, joint-torque feedback with the plan's own time-varying LQR
     (tspfl_core.balance.joint_tvlqr, whose terminal cost is the
@@ -43,6 +48,13 @@ from tspfl_planner.progress import poll, report
 from tspfl_planner.refine import RefineOptions, RefineResult, refine
 from tspfl_planner.search import SearchOptions, search
 from tspfl_planner.verify import state_level, verify_segments
+
+
+#: refinements of a plan whose joints exceed refine.max_joint_speed
+#: between the knots
+SPEED_PASSES = 3
+#: relative excess of the bound a plan may have
+SPEED_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -252,11 +264,39 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                                refinement=ref)
     plan = densify(robot, ref.result, params)
     plan.refinement = ref
+    bound = balance.refine.max_joint_speed
     report(progress, phase='checks', **done())
-    seg = verify_segments(robot, plan, fine_step=verify.fine_step,
-                          tolerance=verify.segment_tolerance,
-                          should_stop=should_stop)
-    head = f'{found_by}; {ref.message}'
+
+    def segments(plan):
+        return verify_segments(robot, plan, fine_step=verify.fine_step,
+                               tolerance=verify.segment_tolerance,
+                               max_joint_speed=bound,
+                               speed_tolerance=SPEED_TOLERANCE,
+                               should_stop=should_stop)
+    seg = segments(plan)
+    first = ref.message
+    head = f'{found_by}; {first}'
+    knot_bound = bound
+    for passes in range(1, SPEED_PASSES + 1 if bound > 0 else 1):
+        if seg.speed_ok:
+            break
+        # between the knots a joint went faster than the bound: lower the
+        # knots' bound by the overshoot and refine the plan from itself
+        knot_bound *= bound / seg.max_speed
+        again = refine(robot, q0, dq0, plan.trajectory, options=replace(
+            balance.refine, guesses=('search',), max_joint_speed=knot_bound),
+            search_options=opts, should_stop=should_stop,
+            progress=refining,
+            max_time=opts.max_time - (time.perf_counter() - t0), log=log)
+        if not again.found:
+            break
+        ref = again
+        plan = densify(robot, ref.result, params)
+        plan.refinement = ref
+        seg = segments(plan)
+        head = (f'{found_by}; {first}; refined from itself {passes} more '
+                f'time(s) for the joint-speed bound (knots within '
+                f'{knot_bound:.2f} rad/s)')
     if not seg.ok:
         return BalancedAttempt('segments', f'{head}, but the segment check '
                                f'failed: {seg.message}', plan,

@@ -180,7 +180,8 @@ REFINE = {
     'guesses': "warm starts tried in order: 'search' (the search's plan) "
                "and 'linear' (a straight line to the upright)",
     'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
-                       'motion (0 = none)',
+                       'motion, checked at every step of the segment '
+                       'check (0 = none)',
     'stage_tolerance': 'rad and rad/s: knot defects at which the first '
                        'solves stop (they only warm-start the next)',
     'bound_margin': 'rad kept inside the unwound bounds for the tracking '

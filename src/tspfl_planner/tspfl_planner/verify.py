@@ -39,19 +39,25 @@ class SegmentReport:
     torque_ok: bool
     passive_zero: bool
     message: str
+    max_speed: float = 0.0  # rad/s, fastest joint at any fine step
+    speed_ok: bool = True
 
 
 def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
-                    tolerance: float = 1e-3,
+                    tolerance: float = 1e-3, max_joint_speed: float = 0.0,
+                    speed_tolerance: float = 1e-3,
                     should_stop=None) -> SegmentReport:
     """Each segment integrated with Pinocchio at ``fine_step`` from its
-    knot. ``should_stop()`` (optional) is polled per segment: raises
+    knot. With ``max_joint_speed`` > 0 (rad/s) every |q_i'| at every fine
+    step must stay within it (relative ``speed_tolerance``).
+    ``should_stop()`` (optional) is polled per segment: raises
     progress.Cancelled."""
     res = plan.result
     limits = robot.torque_limits
     passive_zero = bool(np.all(res.tau[:, robot.passive] == 0.0))
     torque_ok = bool(np.all(np.abs(res.tau) <= limits[None, :] + 1e-12))
     worst, worst_i = 0.0, -1
+    fastest = float(np.max(np.abs(res.dq)))
     for i in range(res.tau.shape[0]):
         poll(should_stop, 'during the segment check')
         span = res.t[i + 1] - res.t[i]
@@ -61,11 +67,14 @@ def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
         q, dq = res.q[i].copy(), res.dq[i].copy()
         for _ in range(steps):
             q, dq = rk4_step(robot, q, dq, res.tau[i], h)
+            fastest = max(fastest, float(np.max(np.abs(dq))))
         err = max(np.abs(q - res.q[i + 1]).max(),
                   np.abs(dq - res.dq[i + 1]).max())
         if err > worst:
             worst, worst_i = err, i
-    ok = passive_zero and torque_ok and worst <= tolerance
+    speed_ok = max_joint_speed <= 0 or \
+        fastest <= max_joint_speed * (1 + speed_tolerance)
+    ok = passive_zero and torque_ok and worst <= tolerance and speed_ok
     parts = []
     if not passive_zero:
         parts.append('non-zero torque on a passive joint')
@@ -74,10 +83,16 @@ def verify_segments(robot: Robot, plan, *, fine_step: float = 1e-3,
     if worst > tolerance:
         parts.append(f'segment {worst_i} misses its knot by {worst:.2e} '
                      f'> {tolerance:.0e}')
+    if not speed_ok:
+        parts.append(f'a joint reaches {fastest:.2f} rad/s > the bound '
+                     f'{max_joint_speed:g} rad/s')
+    bound = (f', joints within {fastest:.2f} rad/s (bound '
+             f'{max_joint_speed:g})' if max_joint_speed > 0 else '')
     return SegmentReport(ok, worst, worst_i, torque_ok, passive_zero,
                          '; '.join(parts) or
                          f'{res.tau.shape[0]} segments reproduce their knots '
-                         f'within {worst:.1e} (tolerance {tolerance:.0e})')
+                         f'within {worst:.1e} (tolerance {tolerance:.0e})'
+                         f'{bound}', fastest, speed_ok)
 
 
 def state_level(goal: GoalSpec, com_polar, robot: Robot, r_straight: float,
