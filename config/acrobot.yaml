@@ -29,7 +29,7 @@ planner:
     search.action_half_width: [1.5]   # rad/s^2 and m/s^2 per task coordinate: half width of the action grid
     search.max_time: 120.0            # s, default wall-clock budget of one search
     goal.level: 4                     # balanced: the refinement to the upright at rest
-    refine.guesses: [linear, search]  # warm starts tried in order
+    refine.guesses: [plan, linear, search]  # warm starts tried in order ('plan': a re-plan from near the last plan)
     refine.linear_duration: 4.0       # s, horizon of the straight-line guess (the benchmark runs 10 s)
 
 # The controller's estimator (docs/design.md, State estimation): an EKF on

@@ -24,7 +24,7 @@ planner:
     # goal level 4 (balanced): the refinement to the upright at rest
     # (docs/planner.md). The straight-line guess first: the search's plans
     # wind their joints, and from them the unwound solve did not converge.
-    refine.guesses: [linear, search]      # warm starts tried in order
+    refine.guesses: [plan, linear, search]  # warm starts tried in order ('plan': a re-plan from near the last plan)
     refine.linear_duration: 12.0          # s, horizon of the straight-line guess (fewer IPOPT iterations than 8 s)
 
 sim:

@@ -213,3 +213,47 @@ def test_the_segment_check_refuses_a_joint_over_the_bound():
     seg = verify_segments(robot, out.plan, max_joint_speed=0.9 * fastest)
     assert not seg.ok and not seg.speed_ok
     assert f'a joint reaches {fastest:.2f} rad/s > the bound' in seg.message
+
+
+def test_a_replan_near_the_plan_starts_from_the_plan_and_balances():
+    """A start pushed off the plan (0.1 rad and 0.5 rad/s on each joint,
+    during its swing) re-planned with the plan as the reference: the
+    'plan' warm start converges and the new plan passes both checks."""
+    from tspfl_planner.balanced import BalanceOptions
+    from tspfl_planner.planning import plan_swing_up
+    robot, base = _acrobot_balanced()
+    traj = base.plan.trajectory
+    s = traj.at(0.4 * traj.duration)
+    q0 = s.q + np.array([0.1, -0.1])
+    dq0 = s.dq + np.array([0.5, -0.5])
+    out = plan_swing_up(robot, q0, dq0, base.plan.result.options.with_overrides(
+        max_time=900.0), seed=1, balance=BalanceOptions(refine=RefineOptions(
+            guesses=('plan',))), reference=traj)
+    assert out.success, out.message
+    assert 'refined from the plan (its t = ' in out.message
+    assert out.level == LEVEL_BALANCED
+    assert out.closed_loop.level == LEVEL_BALANCED
+    tr = out.plan.trajectory
+    np.testing.assert_allclose(tr.q[0], q0, atol=1e-9)
+    np.testing.assert_allclose(tr.dq[0], dq0, atol=1e-9)
+    # a shorter plan than starting over: the rest of the old one
+    assert tr.duration < traj.duration
+
+
+def test_plan_guess_from_the_nearest_state_or_none_when_far():
+    from tspfl_planner.refine import PLAN_GUESS_MIN_DURATION, plan_guess
+    robot, base = _acrobot_balanced()
+    traj = base.plan.trajectory
+    s = traj.at(1.0)
+    x0 = np.concatenate([s.q + 2 * np.pi * np.array([1, -1]), s.dq])
+    gx, gu, N, t_from = plan_guess(robot, x0, traj, 0.02)
+    assert abs(t_from - 1.0) < 0.05
+    np.testing.assert_allclose(gx[0], x0)          # starts at the start
+    # the rest of the plan, moved by the whole turns
+    assert N == int(np.ceil(max(traj.duration - t_from,
+                                PLAN_GUESS_MIN_DURATION) / 0.02 - 1e-9))
+    np.testing.assert_allclose(gx[-1, :2] - 2 * np.pi * np.array([1, -1]),
+                               traj.q[-1], atol=1e-9)
+    assert gu.shape == (N, 1)
+    far = np.concatenate([s.q, s.dq + 10.0])
+    assert plan_guess(robot, far, traj, 0.02) is None

@@ -197,7 +197,7 @@ class BalancedAttempt:
 def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
                      verify, balance: BalanceOptions, params=None,
                      should_stop=None, log=None,
-                     progress=None) -> BalancedAttempt:
+                     progress=None, reference=None) -> BalancedAttempt:
     """One level-4 attempt (module docstring); ``opts.max_time`` bounds
     search and refinement together. ``progress`` (optional) gets a
     ``progress.PlanProgress`` from the search, every refinement iteration
@@ -241,7 +241,7 @@ def attempt_balanced(robot: Robot, q0, dq0, opts: SearchOptions, seed: int,
         report(progress, phase='refinement', iteration=iteration,
                constraint_violation=violation, cost=cost, **done())
     report(progress, phase='refinement', **done())
-    ref = refine(robot, q0, dq0, search_warm_start,
+    ref = refine(robot, q0, dq0, search_warm_start, reference=reference,
                  options=balance.refine, search_options=opts,
                  should_stop=should_stop, progress=refining,
                  max_time=opts.max_time - (time.perf_counter() - t0),

@@ -71,6 +71,9 @@ class PlannerNode(Node):
         watch(self, PLANNER_PARAMETERS, self._apply)
         self.library = PlanLibrary(library_dir(),
                                    self.options.library_capacity)
+        # the last plan served: the 'plan' warm start of a re-plan from
+        # near it (refine.guesses)
+        self.reference = None
         self.publisher = self.create_publisher(SwingUpPlan, 'plan',
                                                latched())
         # compile before serving: a request is answered as fast as the next
@@ -206,9 +209,12 @@ class PlannerNode(Node):
                                     attempts=node.attempts,
                                     balance=node.balance,
                                     log=self.get_logger().info,
-                                    progress=progress)
+                                    progress=progress,
+                                    reference=self.reference)
             if key:
                 self.library.put(key, outcome)
+        if outcome.success and outcome.plan is not None:
+            self.reference = outcome.plan.trajectory
         resp.success = outcome.success
         resp.error_code = outcome.code
         resp.message = outcome.message

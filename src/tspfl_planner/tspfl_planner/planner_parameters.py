@@ -177,8 +177,10 @@ REFINE = {
     'unwound': 'end as goal level 2 allows: relative joints within +-pi, '
                'the base within +-2 pi (the COM rises once)',
     'linear_duration': 's, horizon of the straight-line guess',
-    'guesses': "warm starts tried in order: 'search' (the search's plan) "
-               "and 'linear' (a straight line to the upright)",
+    'guesses': "warm starts tried in order: 'plan' (the planner's last "
+               "plan, from its state nearest the start: re-plans), "
+               "'search' (the search's plan) and 'linear' (a straight "
+               "line to the upright)",
     'max_joint_speed': 'rad/s, bound on every |q_i\'| of the optimized '
                        'motion, checked at every step of the segment '
                        'check (0 = none)',

@@ -113,7 +113,7 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
                   params: Optional[kernels.ChainParams] = None,
                   should_stop=None, attempts: int = 1,
                   balance: BalanceOptions = BalanceOptions(),
-                  log=None, progress=None) -> PlanOutcome:
+                  log=None, progress=None, reference=None) -> PlanOutcome:
     """Search from (q0, dq0), then check the plan (a) and (b).
 
     success only for a plan that reached ``opts.goal.level`` and passed both
@@ -128,6 +128,9 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
     refinement to the upright at rest (``balance``) from the warm starts
     of ``balance.refine.guesses`` (the search to level 1 runs when its
     turn comes), the segment check and check (b) with the hold.
+    ``reference`` (a dense ReferenceTrajectory, optional) is the plan the
+    'plan' warm start begins from: a re-plan from near a plan already
+    made (refine.plan_guess).
     ``log`` gets one-line notes (e.g. a first compile of the refinement's
     functions).
 
@@ -172,7 +175,7 @@ def plan_swing_up(robot: Robot, q0, dq0, opts: SearchOptions, *, seed: int,
             if opts.goal.level >= LEVEL_BALANCED:
                 outcome = _attempt_balanced(robot, q0, dq0, sub, used,
                                             verify, balance, params,
-                                            budget, log, hook)
+                                            budget, log, hook, reference)
             else:
                 outcome = _attempt(robot, q0, dq0, sub, used, verify,
                                    params, budget, hook)
@@ -295,11 +298,11 @@ _BALANCED_CODES = {'ok': ERROR_NONE, 'refine_failed': ERROR_NO_PLAN,
 
 
 def _attempt_balanced(robot, q0, dq0, opts, seed, verify, balance, params,
-                      should_stop, log, progress=None):
+                      should_stop, log, progress=None, reference=None):
     t0 = time.perf_counter()
     a = attempt_balanced(robot, q0, dq0, opts, seed, verify, balance,
                          params=params, should_stop=should_stop, log=log,
-                         progress=progress)
+                         progress=progress, reference=reference)
     code = _BALANCED_CODES[a.code]
     if a.code == 'refine_failed' and \
             time.perf_counter() - t0 >= opts.max_time:

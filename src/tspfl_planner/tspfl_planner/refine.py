@@ -3,7 +3,8 @@
 The search's plans meet goal level 1 by passing the vertical at speed;
 they are warm starts here. ``refine`` solves the multiple-shooting problem
 of shooting.py from the search's plan (or, when there is none, from a
-straight line from the start to the upright) and returns the knots as a
+straight line from the start to the upright, or from a plan already made
+near the start: :func:`plan_guess`) and returns the knots as a
 ``SearchResult``, so the plan is made dense, checked segment by segment and
 given its feedback exactly as a search's plan is.
 
@@ -37,14 +38,35 @@ from tspfl_planner.shooting import (IntervalFunctions, ShootingOptions,
                                     ShootingResult, solve)
 
 
+#: the warm starts refine.guesses may list
+GUESSES = ('plan', 'search', 'linear')
+#: s, the shortest horizon of a 'plan' guess (a start near the plan's end
+#: still gets time to come back to the upright)
+PLAN_GUESS_MIN_DURATION = 1.5
+#: s over which a 'plan' guess blends from the start into the plan
+PLAN_GUESS_BLEND = 0.5
+#: (rad/s)^-1: weight of the rates in the distance to the plan's states
+PLAN_GUESS_RATE_WEIGHT = 0.1
+#: rad and rad/s: a start farther than this from every state of the plan
+#: (in any joint) gets no 'plan' guess
+PLAN_GUESS_MAX_ANGLE = 0.5
+PLAN_GUESS_MAX_RATE = 3.0
+#: s added to a 'plan' guess's horizon, one attempt each
+PLAN_GUESS_EXTRA = (0.0, 1.0)
+#: IPOPT iterations per solve from a 'plan' guess
+PLAN_GUESS_MAX_ITERATIONS = 100
+
+
 @dataclass(frozen=True)
 class RefineOptions:
     shooting: ShootingOptions = field(default_factory=ShootingOptions)
     unwound: bool = True             # end as goal level 2 allows (see above)
     linear_duration: float = 8.0     # s, horizon of the straight-line guess
-    #: warm starts tried in this order: 'search' (the search's plan, when
-    #: it found one) and 'linear' (a straight line to the upright)
-    guesses: tuple = ('search', 'linear')
+    #: warm starts tried in this order: 'plan' (a plan already made, from
+    #: its state nearest the start: a re-plan; skipped without one),
+    #: 'search' (the search's plan, when it found one) and 'linear' (a
+    #: straight line to the upright)
+    guesses: tuple = ('plan', 'search', 'linear')
     max_joint_speed: float = 0.0     # rad/s bound on every |q_i'| (0: none)
     #: knot defects (rad, rad/s) at which the first solves stop when
     #: ``optimize`` is off: they only warm-start the next one (the last
@@ -71,9 +93,10 @@ class RefineOptions:
                 and self.linear_duration >= 10 * self.shooting.interval):
             raise ValueError(f'refine.linear_duration: must be at least 10 '
                              f'intervals, got {self.linear_duration} s')
-        if not self.guesses or set(self.guesses) - {'search', 'linear'}:
-            raise ValueError(f"refine.guesses: need one or more of 'search' "
-                             f"and 'linear', got {list(self.guesses)}")
+        if not self.guesses or set(self.guesses) - set(GUESSES):
+            raise ValueError(f"refine.guesses: need one or more of "
+                             f"{', '.join(map(repr, GUESSES))}, got "
+                             f"{list(self.guesses)}")
         if not (math.isfinite(self.stage_tolerance)
                 and self.stage_tolerance > 0):
             raise ValueError(f'refine.stage_tolerance: must be > 0, got '
@@ -144,6 +167,44 @@ def _state(traj, t):
     return np.concatenate([q, dq])
 
 
+def plan_guess(robot: Robot, x0, traj, interval: float, extra: float = 0.0):
+    """(x (N+1, 2n), u (N, l), N, t_from): a plan already made
+    (``traj``, a dense ReferenceTrajectory) as a warm start from ``x0``: the
+    plan from its state nearest to x0 (each joint compared modulo 2 pi,
+    rates weighted by PLAN_GUESS_RATE_WEIGHT) at t_from to its end, at
+    least PLAN_GUESS_MIN_DURATION long, ``extra`` s longer (its end state
+    held, at rest), its angles moved by the whole turns between the two,
+    and the difference from x0 blended out over PLAN_GUESS_BLEND s.
+    None where x0 is farther than PLAN_GUESS_MAX_ANGLE or
+    PLAN_GUESS_MAX_RATE from every state of the plan."""
+    n = robot.n
+    x0 = np.asarray(x0, dtype=float)
+    dq_w = PLAN_GUESS_RATE_WEIGHT
+    d = np.sum(wrap(traj.q - x0[None, :n]) ** 2, axis=1) + \
+        dq_w * np.sum((traj.dq - x0[None, n:]) ** 2, axis=1)
+    near = np.all(np.abs(wrap(traj.q - x0[None, :n])) <= PLAN_GUESS_MAX_ANGLE,
+                  axis=1) & np.all(np.abs(traj.dq - x0[None, n:])
+                                   <= PLAN_GUESS_MAX_RATE, axis=1)
+    if not np.any(near):
+        return None
+    i = int(np.argmin(np.where(near, d, np.inf)))
+    t_from = float(traj.t[i])
+    turns = 2 * math.pi * np.round((x0[:n] - traj.q[i]) / (2 * math.pi))
+    duration = max(traj.duration - t_from, PLAN_GUESS_MIN_DURATION) + extra
+    N = max(1, int(math.ceil(duration / interval - 1e-9)))
+    t = t_from + interval * np.arange(N + 1)
+    x = np.array([_state(traj, min(tk, traj.duration)) for tk in t])
+    x[t > traj.duration, n:] = 0.0       # held at the end, at rest
+    x[:, :n] += turns
+    blend = np.clip(1.0 - (t - t_from) / PLAN_GUESS_BLEND, 0.0, 1.0)
+    x += blend[:, None] * (x0 - x[0])[None]
+    mid = t[:-1] + 0.5 * interval
+    u = np.array([traj.at(min(tm, traj.duration)).tau[robot.actuated]
+                  if tm <= traj.duration else
+                  np.zeros(robot.actuated.size) for tm in mid])
+    return x, u, N, t_from
+
+
 def linear_guess(robot: Robot, x0, q_end, duration: float, interval: float):
     """A straight line in q from the start to ``q_end`` at constant rate,
     zero torque: the warm start when there is no plan."""
@@ -155,7 +216,7 @@ def linear_guess(robot: Robot, x0, q_end, duration: float, interval: float):
     return np.hstack([q, dq]), np.zeros((N, robot.actuated.size)), N
 
 
-def refine(robot: Robot, q0, dq0, warm=None, *,
+def refine(robot: Robot, q0, dq0, warm=None, *, reference=None,
            options: RefineOptions = RefineOptions(),
            search_options: SearchOptions = SearchOptions(),
            stats: Optional[SearchStats] = None,
@@ -168,6 +229,8 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     ``warm``: a dense plan (``Plan.trajectory``) to start from, None, or
     a callable returning one or None, called only when the 'search' guess
     comes up (so a search that is not needed does not run).
+    ``reference``: a dense plan already made (a ReferenceTrajectory) for
+    the 'plan' guess (:func:`plan_guess`), or None.
     Returns the refined knots as a SearchResult whose options carry goal
     level 4 (``found`` only where every solve converged and the end is
     balanced)."""
@@ -183,8 +246,13 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     limits = robot.torque_limits[robot.actuated]
     speed = options.max_joint_speed
     lo_v = np.full(n, -speed if speed > 0 else -np.inf)
-    attempts = [g for g in options.guesses
-                if g == 'linear' or warm is not None]
+    attempts = []
+    for g in options.guesses:
+        if g == 'plan' and reference is not None:
+            # the plan's own rest of it, then a longer horizon
+            attempts += [('plan', extra) for extra in PLAN_GUESS_EXTRA]
+        elif g == 'linear' or (g == 'search' and warm is not None):
+            attempts.append((g, 0.0))
     tried = []
     solves: List[ShootingResult] = []
     iteration = [0]
@@ -201,6 +269,11 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
         stage = so if final else replace(
             so, feasible_tolerance=0.0 if options.optimize else max(
                 so.feasible_tolerance, options.stage_tolerance))
+        if source == 'plan':
+            # a guess near a solution converges in tens of iterations or
+            # not at all: give up early, for the next guess
+            stage = replace(stage, max_iterations=min(
+                stage.max_iterations, PLAN_GUESS_MAX_ITERATIONS))
         sol = solve(fns, x0, x_end, gx, gu, limits=limits, options=stage,
                     lower=lower, upper=upper, should_stop=should_stop,
                     progress=counted, max_time=left(), project=final)
@@ -211,7 +284,7 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
     lo_q, hi_q = unwound_bounds(n, options.bound_margin)
     bounded = (np.concatenate([lo_q, lo_v]), np.concatenate([hi_q, -lo_v]))
     last_msg = 'no solve ran'
-    for source in attempts:
+    for source, extra in attempts:
         if left() <= 0 or (should_stop and should_stop()):
             break
         if source == 'search':
@@ -223,10 +296,20 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
                 break
             gx, gu, _ = guess_from_trajectory(robot, traj, so.interval)
             q_end = upright_branch(gx[-1, :n], unwound=False)
+        elif source == 'plan':
+            guess = plan_guess(robot, x0, reference, so.interval, extra)
+            if guess is None:
+                last_msg = 'the start is far from the plan (no plan guess)'
+                continue
+            gx, gu, _, t_from = guess
+            q_end = upright_branch(gx[-1, :n], unwound=False)
         else:
             q_end = robot.upright_state()[0]
             gx, gu, _ = linear_guess(robot, x0, q_end, options.linear_duration,
                                      so.interval)
+        label = source if source != 'plan' else (
+            f'plan (its t = {t_from:.2f} s on'
+            + (f', {extra:g} s longer)' if extra else ')'))
         tried.append(source)
         sol = None
         if options.unwound:
@@ -264,7 +347,7 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
             sol = run(fine, x_end, sol.x, sol.u, lower, upper, final=True)
             stage = 'the final solve at the fine substeps'
         if not sol.converged:
-            last_msg = (f'from the {source} guess: {stage} ended with IPOPT '
+            last_msg = (f'from the {label} guess: {stage} ended with IPOPT '
                         f'{sol.status} after {sol.iterations} iterations')
             if log:
                 log(f'refinement {last_msg}')
@@ -272,7 +355,7 @@ def refine(robot: Robot, q0, dq0, warm=None, *,
         result = as_search_result(robot, sol, search_options, stats)
         return RefineResult(
             found=result.level >= LEVEL_BALANCED,
-            message=(f'refined from the {source} guess to the upright at '
+            message=(f'refined from the {label} guess to the upright at '
                      f'rest in {sum(s.iterations for s in solves)} IPOPT '
                      f'iterations, {time.perf_counter() - t0:.1f} s (cost '
                      f'{so.interval * float(np.sum(sol.u ** 2)):.2f} N^2 m^2 '
