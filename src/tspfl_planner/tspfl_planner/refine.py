@@ -188,8 +188,12 @@ def plan_guess(robot: Robot, x0, traj, interval: float, extra: float = 0.0):
     if not np.any(near):
         return None
     i = int(np.argmin(np.where(near, d, np.inf)))
-    t_from = float(traj.t[i])
-    turns = 2 * math.pi * np.round((x0[:n] - traj.q[i]) / (2 * math.pi))
+    # on the plan's own knots (a refined plan's torque changes every
+    # interval): the guess is then the plan's knots, without defects
+    t_from = min(round(float(traj.t[i]) / interval) * interval,
+                 float(traj.duration))
+    turns = 2 * math.pi * np.round(
+        (x0[:n] - _state(traj, t_from)[:n]) / (2 * math.pi))
     duration = max(traj.duration - t_from, PLAN_GUESS_MIN_DURATION) + extra
     N = max(1, int(math.ceil(duration / interval - 1e-9)))
     t = t_from + interval * np.arange(N + 1)
