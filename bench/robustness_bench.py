@@ -143,8 +143,10 @@ class Case:
 
 
 def controller_settings(name: str, estimator: str = '', est_kw=None,
-                        hold_dwell=None):
-    """(CoreSettings, TrackingGains) as the controller node makes them from
+                        hold_dwell=None, replan: bool = False,
+                        replan_latency=None):
+    """(CoreSettings, TrackingGains, ReplanSettings) as the controller node
+    makes them from
     config/<name>.yaml (its defaults, then the file's '/**' and controller
     sections) at RealAIGym's 2 ms period and physics step; ``estimator``
     (a kind), ``est_kw`` (EstimatorSettings fields) and ``hold_dwell``
@@ -162,7 +164,10 @@ def controller_settings(name: str, estimator: str = '', est_kw=None,
         p[f'estimator.{key}'] = value
     if hold_dwell is not None:
         p['hold.dwell'] = hold_dwell
-    return cp.core_settings(p), cp.tracking_gains(p)
+    p['replan.enabled'] = replan
+    if replan_latency is not None:
+        p['replan.latency'] = replan_latency
+    return cp.core_settings(p), cp.tracking_gains(p), cp.replan_settings(p)
 
 
 def estimator_overrides(items) -> dict:
@@ -191,12 +196,44 @@ def estimator_overrides(items) -> dict:
     return out
 
 
+def replanned(name: str, robot, request, reference):
+    """The planner node's answer to the controller's ``request`` (a
+    ReplanRequest), planned here with config/<name>.yaml's settings and the
+    plan tracked as the 'plan' warm start: (TrackedPlan or None, message,
+    wall s)."""
+    from dataclasses import replace as _replace
+    from std_msgs.msg import Header
+    from tspfl_planner.planner_parameters import default_values, node_options
+    from tspfl_planner.planning import plan_swing_up
+    from tspfl_ros.messages import plan_to_msg, reference_from_msg
+    opts = node_options({**default_values(),
+                         **config_of(name)['planner']['ros__parameters']})
+    search = opts.search.with_overrides(
+        goal=_replace(opts.search.goal, level=request.goal_level),
+        max_time=request.max_planning_time)
+    t0 = time.perf_counter()
+    out = plan_swing_up(robot, request.q, request.dq, search,
+                        seed=request.seed, verify=opts.verify,
+                        balance=opts.balance, attempts=1,
+                        reference=reference)
+    wall = time.perf_counter() - t0
+    if not out.success:
+        return None, out.message, wall
+    msg = plan_to_msg(robot, out, seed=out.seed, header=Header(),
+                      verify_step=opts.verify.fine_step,
+                      segment_tolerance=opts.verify.segment_tolerance)
+    return reference_from_msg(robot, msg), out.message, wall
+
+
 def simulate(robot, tracked, settings, case: Case, response_model: str):
     """(T, X, U) of one 10 s run with the controller's ``settings``
-    (CoreSettings, TrackingGains): X (5001, 4) the true states, U (5000, 2)
-    the torque applied over each step (pulses included)."""
+    (CoreSettings, TrackingGains, ReplanSettings): X (5001, 4) the true
+    states, U (5000, 2) the torque applied over each step (pulses
+    included). With re-planning on, a re-plan the controller asks for is
+    planned here (:func:`replanned`) and answered after as much sim time
+    as it took of wall time (rounded up to whole steps); the simulation
+    runs on meanwhile, the controller holding as it does while it waits."""
     from tspfl_controller.controller_core import ControllerCore
-    from tspfl_controller.supervision import ReplanSettings
     from tspfl_core.perturbation import (ActuatorSettings, Perturbations,
                                          Push, SensorSettings)
     from tspfl_core.simulator import Simulator
@@ -226,7 +263,8 @@ def simulate(robot, tracked, settings, case: Case, response_model: str):
         if robot.spec.pattern[pulse.joint] == 'A':
             sim.push(Push(pulse.joint, pulse.amplitude, pulse.center,
                           pulse.sigma, 'gaussian'))
-    core = ControllerCore(robot, *settings, ReplanSettings(enabled=False))
+    core = ControllerCore(robot, *settings)
+    pending = None              # (step it arrives, token, tracked, message)
     own_response = c == 'response' and response_model == 'realaigym'
     limits = robot.torque_limits
     X = np.empty((rg.STEPS + 1, 4))
@@ -240,6 +278,20 @@ def simulate(robot, tracked, settings, case: Case, response_model: str):
         if k:
             q, dq = sim.measured
             o = core.joint_state(sim.time_ns, q, dq, k * rg.DT)
+        if o.replan is not None and pending is None:
+            req = o.replan
+            core.replan_sent(req.token, k * rg.DT)
+            new, why, wall = replanned(case.robot, robot, req,
+                                       core.plan.traj if core.plan else None)
+            pending = (k + max(1, math.ceil(wall / rg.DT)), req.token, new,
+                       why)
+        if pending is not None and k >= pending[0]:
+            _, token, new, why = pending
+            pending = None
+            active = core.prepare_replan(token, new) if new else None
+            done = core.replan_done(token, k * rg.DT, active, failure=why)
+            if done is not None and done.commands:
+                o = done
         cmd = o.command[1] if o.commands else np.zeros(robot.n)
         if own_response:
             # RealAIGym's response acts on the torque applied last (clipped)
@@ -475,6 +527,13 @@ def main(argv=None) -> int:
                     help="the plan's feedback: its joint-torque TVLQR, or "
                          'the task-space PFL law with a TVLQR on the task '
                          'acceleration')
+    ap.add_argument('--replan', action='store_true',
+                    help="re-planning on: the controller's re-plans are "
+                         'planned in the worker and arrive after the '
+                         'planning time (wall time as sim time)')
+    ap.add_argument('--replan-latency', type=float, default=None,
+                    help="s, the controller's replan.latency (default: the "
+                         "robot's config file's)")
     ap.add_argument('--check', action='store_true',
                     help='recompute the published scores and exit')
     ap.add_argument('--out', default='',
@@ -496,10 +555,13 @@ def main(argv=None) -> int:
     except ValueError as exc:
         ap.error(f'--est: {exc}')
     settings = {r: controller_settings(r, args.estimator, est_kw,
-                                       args.hold_dwell) for r in robots}
+                                       args.hold_dwell, args.replan,
+                                       args.replan_latency)
+                for r in robots}
     lines = header_lines(argv)
     for r in robots:
-        lines.append(f'{r} controller (config/{r}.yaml, re-planning off): '
+        lines.append(f'{r} controller (config/{r}.yaml, re-planning '
+                     f'{"on" if args.replan else "off"}): '
                      f'{settings[r][0].estimator}; hold region '
                      f'{settings[r][0].hold_region}, dwell '
                      f'{settings[r][0].hold_dwell:g} s')

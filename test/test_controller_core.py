@@ -309,6 +309,49 @@ def test_replan_request_answer_failure_and_timeout(robot, tracked):
     assert core.pending is None and 'no answer in time' in o.logs[0][1]
 
 
+def test_a_replan_with_a_latency_starts_where_the_model_says_and_then(
+        robot, tracked):
+    """With replan.latency the request carries the state the model
+    predicts that long after it (the current law commanding: the same as
+    predict()), and the answer is tracked from that time: an early answer
+    waits with the current plan, then starts at its own t = 0."""
+    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                            min_interval=0.0)
+    core = tracking_core(robot, tracked, replan=replan, replan_latency=0.01,
+                         joint_state_timeout=100.0)
+    q, dq = start_q(tracked)
+    r = core.adopted.replan
+    assert r is not None
+    qp, dqp = core.predict(0, q, dq, 0.01)
+    np.testing.assert_allclose(r.q + r.turns, qp, atol=1e-12)
+    np.testing.assert_allclose(r.dq, dqp, atol=1e-12)
+    assert not np.allclose(qp, q)           # the model moved on
+    assert core.pending['start_ns'] == 10 * MS
+    core.replan_sent(r.token, now=1.0)
+    core.joint_state(2 * MS, q, dq, now=1.0)
+    old = core.plan
+    again = core.prepare(tracked)
+    core.replan_done(r.token, now=1.1, active=again)
+    # early (at 2 ms of 10): the old plan still runs, the new one waits
+    assert core.plan is old and core.queued is not None
+    core.joint_state(8 * MS, q, dq, now=1.1)
+    assert core.plan is old
+    o = core.joint_state(10 * MS, q, dq, now=1.2)
+    assert core.plan is again and again.start_ns == 10 * MS
+    assert o.commands and o.commands[-1][0] == 10 * MS
+    # late: started at its own time, already under way
+    core2 = tracking_core(robot, tracked, replan=replan, replan_latency=0.01,
+                          joint_state_timeout=100.0)
+    r2 = core2.adopted.replan
+    core2.replan_sent(r2.token, now=1.0)
+    core2.joint_state(14 * MS, q, dq, now=1.0)
+    late = core2.prepare(tracked)
+    core2.replan_done(r2.token, now=1.5, active=late)
+    assert core2.plan is late and late.start_ns == 10 * MS
+    with pytest.raises(ValueError, match='replan.latency'):
+        CoreSettings(replan_latency=-1.0).validate()
+
+
 def test_a_wound_state_replans_unwound_and_tracks_the_plan_moved_back(
         robot, tracked, balanced):
     """A re-plan from joints wound by whole turns asks from the state less

@@ -185,6 +185,20 @@ def test_replan_on_tracking_error_then_min_interval_then_max_attempts():
     assert m.update(5.0, [1.0, 1.0], False) is None         # attempts spent
 
 
+def test_replan_thresholds_fit_the_plans_task():
+    """The default (theta_com, r_com) pair on a one-coordinate plan (the
+    Acrobot's theta_com) is its first value, one value is every
+    coordinate's; the monitor takes a plan of either size."""
+    from tspfl_controller.supervision import thresholds_for
+    assert thresholds_for((1.0, 0.15), 1).tolist() == [1.0]
+    assert thresholds_for((0.5,), 3).tolist() == [0.5, 0.5, 0.5]
+    assert thresholds_for((1.0, 0.15), 3).tolist() == [1.0, 0.15, 0.15]
+    m = ReplanMonitor(ReplanSettings(error_duration=0.0,
+                                     saturation_fraction=2.0))
+    assert m.update(0.0, [0.5], False) is None
+    assert m.update(0.002, [1.5], False) is not None
+
+
 def test_replan_on_error_needs_it_to_persist():
     m = ReplanMonitor(ReplanSettings(error_threshold=(1.0,), error_duration=0.3,
                                      saturation_fraction=2.0))

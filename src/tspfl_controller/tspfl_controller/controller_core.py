@@ -43,6 +43,7 @@ tracks the last plan from the state at hand.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -55,6 +56,7 @@ from tspfl_controller.supervision import (RankWatch, ReplanMonitor,
 from tspfl_core.balance import (BALANCING as PHASE_BALANCING, LEFT_REGION,
                                 TRACKING as PHASE_TRACKING, HoldBasin,
                                 PlanLaws)
+from tspfl_core.chain import chain_params, rk4_steps
 from tspfl_core.estimation import EstimatorSettings, StateEstimator
 from tspfl_core.task_space import PointPolar, make_task_space
 from tspfl_core.tracked_plan import (FEEDBACK_JOINT_TORQUE, shifted_by_turns,
@@ -95,9 +97,17 @@ class CoreSettings:
     hold_dwell: float = 0.02             # s outside before leaving the hold
     hold_region: str = 'basin'           # 'basin' or 'box' (the plan's)
     hold_while_replanning: bool = True   # the hold law on while re-planning
+    #: s of sim time a re-plan is expected to take: it is asked for from
+    #: the state the model predicts then (the current law on the model),
+    #: and starts then (0: from the state of the request, at its arrival)
+    replan_latency: float = 0.0
 
     def validate(self) -> 'CoreSettings':
         self.estimator.validate(self.control_period)
+        if not (math.isfinite(self.replan_latency)
+                and 0.0 <= self.replan_latency <= 60.0):
+            raise ValueError(f'replan.latency: must be in [0, 60] s, got '
+                             f'{self.replan_latency}')
         if not (math.isfinite(self.physics_step) and self.physics_step > 0):
             raise ValueError(f'estimator.physics_step: must be > 0 s, got '
                              f'{self.physics_step}')
@@ -245,6 +255,7 @@ class ControllerCore:
         self.gains = gains
         self.replan_settings = replan.validate()
         self.estimator = self._make_estimator(settings)
+        self._chain = chain_params(robot)       # the model of predict()
         self.planner_ready = planner_ready
         self.monitor = ReplanMonitor(self.replan_settings)
         self.period_ns = int(round(settings.control_period * 1e9))
@@ -270,6 +281,7 @@ class ControllerCore:
         self.replans = 0
         self.restarts = 0                   # simulator time lines seen again
         self.pending = None                 # dict: token, stamp, wall, reason
+        self.queued = None                  # (ActivePlan, start ns, source)
         self._token = 0
         self.held = None                    # state withheld during a re-plan
         self.next_state_ns = 0
@@ -370,6 +382,7 @@ class ControllerCore:
         self.next_state_ns = self.next_target_ns = 0
         self.held = None
         self.pending = None
+        self.queued = None
         self.rank.reset()
         self.monitor.restart_window()
         plan = self.plan
@@ -447,11 +460,15 @@ class ControllerCore:
                 self._report(*self.latest, 0.0, force=True)
 
     @_entry
-    def adopt(self, active: ActivePlan, source: str) -> Output:
-        """Track ``active`` from the latest joint state on."""
+    def adopt(self, active: ActivePlan, source: str,
+              start_ns: Optional[int] = None) -> Output:
+        """Track ``active`` from the latest joint state on (its t = 0 at
+        ``start_ns`` where given: a re-plan made for a later start)."""
         tracked = active.tracked
         self.refusal = None
-        active.start_ns = self.latest[0] if self.latest is not None else None
+        self.queued = None
+        active.start_ns = start_ns if start_ns is not None else (
+            self.latest[0] if self.latest is not None else None)
         self.plan = active
         self.last_plan = tracked
         self.law_ns = None
@@ -543,6 +560,12 @@ class ControllerCore:
 
     # -- the control step -------------------------------------------------
     def _control(self, stamp: int, q, dq) -> None:
+        if self.queued is not None and stamp >= self.queued[1]:
+            active, start_ns, source = self.queued
+            self.queued = None
+            self.adopt(active, source, start_ns=start_ns)
+            if self.answered_ns >= stamp:
+                return              # adopt answered this state
         plan = self.plan
         if plan is None:                # idle: no answer
             self._report(stamp, q, dq, 0.0)
@@ -740,6 +763,10 @@ class ControllerCore:
         tracked = self.plan.tracked
         s = self.settings
         self._token += 1
+        start_ns = stamp
+        if s.replan_latency > 0:
+            q, dq = self.predict(stamp, q, dq, s.replan_latency)
+            start_ns = stamp + int(round(s.replan_latency * 1e9))
         turns = whole_turns(q)
         self._o.replan = ReplanRequest(
             token=self._token, q=q - turns, dq=dq.copy(), turns=turns,
@@ -747,12 +774,39 @@ class ControllerCore:
             goal_level=int(s.goal_level or tracked.goal_level),
             max_planning_time=float(s.max_planning_time), reason=reason)
         self.pending = dict(token=self._token, stamp=stamp, wall=None,
-                            reason=reason, turns=turns)
+                            reason=reason, turns=turns, start_ns=start_ns)
         if s.hold_simulation:
             self.held = self.latest
         self._log('info', f're-planning (attempt {self.monitor.attempts} of '
                           f'{self.replan_settings.max_attempts}) at t = '
                           f'{stamp * 1e-9:.3f} s: {reason}')
+
+    def predict(self, stamp: int, q, dq, horizon: float):
+        """(q, dq) ``horizon`` s after ``stamp`` on the model (RK4 at the
+        physics step), the current plan's laws (a copy: their own state
+        is not touched) commanding every control period; zero torque where
+        they have none."""
+        plan = self.plan
+        laws = copy.deepcopy(plan.laws)
+        p = self._chain
+        h = self.settings.control_period
+        steps = max(1, int(round(h / self.settings.physics_step)))
+        t = (stamp - plan.start_ns) * 1e-9 + self.lead if \
+            plan.start_ns is not None else 0.0
+        q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
+        zero = np.zeros(self.robot.n)
+        for _ in range(int(round(horizon / h))):
+            try:
+                out = laws.step(t, q, dq).out
+            except ValueError:
+                out = None
+            tau = zero if out is None or not np.all(np.isfinite(out.tau)) \
+                else out.tau
+            q, dq = rk4_steps(p, q, dq, tau, h / steps, steps)
+            t += h
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+                break
+        return q, dq
 
     def prepare_replan(self, token: int, tracked) -> ActivePlan:
         """:meth:`prepare` for the answer to re-plan ``token``: the plan,
@@ -776,8 +830,10 @@ class ControllerCore:
             return
         sent = self.pending['wall']
         took = now - sent if sent is not None else 0.0
+        p = self.pending
         self.pending = None
         held, self.held = self.held, None
+        start_ns = p.get('start_ns', p['stamp'])
         if active is not None:
             self.replans += 1
             self.seen_plans.add(active.tracked.key)
@@ -785,7 +841,14 @@ class ControllerCore:
                               f'{took:.2f} s (wall)')
             if held is not None:
                 self.latest = held
-            self.adopt(active, f're-plan {self.replans}')
+            source = f're-plan {self.replans}'
+            if start_ns > p['stamp'] and self.latest is not None and \
+                    self.latest[0] < start_ns:
+                # early: the current law until the time it was made for
+                self.queued = (active, start_ns, source)
+            else:
+                self.adopt(active, source, start_ns=start_ns
+                           if start_ns > p['stamp'] else None)
         else:
             self._log('warning', f're-plan failed after {took:.2f} s: '
                                  f'{failure}; keeping the current plan')

@@ -90,6 +90,10 @@ PARAMETERS = [
           '(planning takes no sim time); never in realtime'),
     Param('replan.timeout', 120.0, 's of wall time to wait for a re-plan '
           'answer', low=1e-3, high=1e6, read_only=False),
+    Param('replan.latency', _C.replan_latency, 's of sim time a re-plan is '
+          'expected to take: it is asked for from the state the model '
+          'predicts then under the current law, and starts then (0 = from '
+          'the state of the request, when it arrives)', low=0.0, high=60.0),
     Param('replan.service', '/plan_swing_up', 'name of the planning '
           'service'),
     Param('estimator.kind', _E.kind, "what the law sees of /joint_states: "
@@ -191,6 +195,7 @@ def core_settings(p: Dict[str, Any]) -> CoreSettings:
         replan_timeout=float(p['replan.timeout']),
         hold_simulation=bool(p['replan.hold_simulation']),
         max_planning_time=float(p['replan.max_planning_time']),
+        replan_latency=float(p['replan.latency']),
         goal_level=int(p['replan.goal_level']),
         estimator=EstimatorSettings(
             kind=p['estimator.kind'],

@@ -26,6 +26,17 @@ from typing import Optional, Sequence
 import numpy as np
 
 
+def thresholds_for(values, size: int) -> np.ndarray:
+    """error_threshold for a task of ``size`` coordinates: one value for
+    every coordinate; more values than coordinates, the first ``size``
+    (the default's (theta_com, r_com) pair on a theta_com plan: its
+    theta_com value); fewer, the last one repeated."""
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.size >= size:
+        return v[:size]
+    return np.concatenate([v, np.full(size - v.size, v[-1])])
+
+
 @dataclass(frozen=True)
 class ReplanSettings:
     enabled: bool = True
@@ -100,8 +111,7 @@ class ReplanMonitor:
         while self._sat and self._sat[0][0] < t - s.window:
             self._sat_count -= self._sat.popleft()[1]
         err = np.abs(np.asarray(error, dtype=float))
-        thr = np.broadcast_to(np.asarray(s.error_threshold, dtype=float),
-                              err.shape)
+        thr = thresholds_for(s.error_threshold, err.size)
         over = (thr > 0) & (err > thr)
         if np.any(over):
             if self._over_since is None:
