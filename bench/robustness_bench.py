@@ -6,7 +6,10 @@ For each robot one goal-level-4 plan (config/<robot>.yaml, planned once
 and cached under the temporary directory) is made into the /plan message
 the planner node publishes and read back as the controller reads it;
 every run then drives ``ControllerCore`` (the controller node's logic:
-the plan's TVLQR, then the hold LQR at the top) in lockstep with
+the plan's TVLQR, then the hold LQR at the top; ``--feedback
+task_acceleration`` tracks the same plan by task-space PFL instead;
+``--replan`` lets the controller re-plan, planned in the worker) in
+lockstep with
 ``tspfl_core.simulator.Simulator`` at RealAIGym's 2 ms RK4 step (physics
 step 0.002 s, one step per control period), the plant built from
 RealAIGym's parameters (bench/realaigym.py). The controller is configured
@@ -19,6 +22,8 @@ robot: it is never told a run's noise, delay or parameters.
     python bench/robustness_bench.py --robots pendubot --criteria perf,delay
     python bench/robustness_bench.py --estimator none --hold-dwell 0.05
     python bench/robustness_bench.py --est use_velocity=true
+    python bench/robustness_bench.py --feedback task_acceleration
+    python bench/robustness_bench.py --replan --replan-latency 1.0
     python bench/robustness_bench.py --check
 
 Criteria: perf (the v2 performance score), model (10 parameters x 21
