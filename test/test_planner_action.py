@@ -151,13 +151,15 @@ def test_goal_gets_feedback_then_the_service_answer(launch, action_probe):
     phases = [fb.phase for _, fb in feedback]
     assert phases.index(F.PHASE_SEARCH) < phases.index(F.PHASE_CHECKS)
     assert F.PHASE_FEEDBACK_DESIGN in phases
-    # the service, asked the same, answers the same
+    # the service, asked the same, answers the same: from the plan library
     req = PlanSwingUp.Request(**fields)
     resp = p.call(req)
     assert resp.success == result.success
     assert resp.error_code == result.error_code
     assert resp.goal_level_reached == result.goal_level_reached
-    assert _time_free(resp.message) == _time_free(result.message)
+    head, _, kept = resp.message.partition(' when first asked): ')
+    assert head.startswith('from the plan library (planned in '), resp.message
+    assert _time_free(kept) == _time_free(result.message)
     _same_plan(resp.plan, result.plan)
     assert planner.is_running()
 
