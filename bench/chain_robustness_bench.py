@@ -23,16 +23,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import pickle
-import subprocess
 import sys
 import time
 from dataclasses import replace
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+
+from run_header import run_header
 
 from tspfl_controller.controller_core import ControllerCore, CoreSettings
 from tspfl_controller.supervision import ReplanSettings
@@ -200,13 +199,7 @@ def main(argv=None) -> int:
                     help='N m/sqrt(s), estimator.disturbance')
     args = ap.parse_args(argv)
     only = set(args.cases.split(',')) if args.cases else set()
-    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'],
-                            cwd=ROOT, capture_output=True,
-                            text=True).stdout.strip()
-    print(f'command: python bench/chain_robustness_bench.py '
-          f'{" ".join(argv if argv is not None else sys.argv[1:])}')
-    print(f'date {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit '
-          f'{commit}, load {os.getloadavg()[0]:.1f}')
+    print(run_header('bench/chain_robustness_bench.py', argv), flush=True)
     # the controller's one configuration: a Kalman filter that expects a
     # little noise; it is not told any case's level
     estimator = EstimatorSettings(

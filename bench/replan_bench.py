@@ -23,15 +23,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 import time
 from dataclasses import replace
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+from run_header import run_header
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the issue's limits: median request time from a start near the plan
@@ -86,14 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument('--without', action='store_true',
                     help="also plan each start without the 'plan' guess")
     args = ap.parse_args(argv)
-    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'],
-                            cwd=ROOT, capture_output=True,
-                            text=True).stdout.strip()
-    print(f'command: python bench/replan_bench.py '
-          f'{" ".join(argv if argv is not None else sys.argv[1:])}')
-    print(f'date {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit '
-          f'{commit}, load {os.getloadavg()[0]:.1f} on {os.cpu_count()} '
-          f'cores', flush=True)
+    print(run_header('bench/replan_bench.py', argv), flush=True)
     rows = []
     for name in args.robots.split(','):
         robot, opts = robot_and_options(name)

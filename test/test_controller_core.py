@@ -276,10 +276,13 @@ def test_start_and_stop(robot, tracked):
     assert not core.joint_state(2 * MS, q, dq, now=0.0).commands
 
 
+#: re-plan at once: any tracking error is over the threshold
+EAGER = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
+                       min_interval=0.0)
+
+
 def test_replan_request_answer_failure_and_timeout(robot, tracked):
-    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
-                            min_interval=0.0)
-    core = tracking_core(robot, tracked, replan=replan, replan_timeout=5.0,
+    core = tracking_core(robot, tracked, replan=EAGER, replan_timeout=5.0,
                          joint_state_timeout=100.0)
     q, dq = start_q(tracked)
     # the plan's own first step already misses the threshold
@@ -315,9 +318,7 @@ def test_a_replan_with_a_latency_starts_where_the_model_says_and_then(
     predicts that long after it (the current law commanding: the same as
     predict()), and the answer is tracked from that time: an early answer
     waits with the current plan, then starts at its own t = 0."""
-    replan = ReplanSettings(error_threshold=(1e-9,), error_duration=0.0,
-                            min_interval=0.0)
-    core = tracking_core(robot, tracked, replan=replan, replan_latency=0.01,
+    core = tracking_core(robot, tracked, replan=EAGER, replan_latency=0.01,
                          joint_state_timeout=100.0)
     q, dq = start_q(tracked)
     r = core.adopted.replan
@@ -340,7 +341,7 @@ def test_a_replan_with_a_latency_starts_where_the_model_says_and_then(
     assert core.plan is again and again.start_ns == 10 * MS
     assert o.commands and o.commands[-1][0] == 10 * MS
     # late: started at its own time, already under way
-    core2 = tracking_core(robot, tracked, replan=replan, replan_latency=0.01,
+    core2 = tracking_core(robot, tracked, replan=EAGER, replan_latency=0.01,
                           joint_state_timeout=100.0)
     r2 = core2.adopted.replan
     core2.replan_sent(r2.token, now=1.0)
