@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import HELPERS
-from test_controller_node import TRACKING, start_loop
+from test_controller_node import HOLDING, TRACKING, start_loop
 from test_sim_node import node_argv, ns
 
 pytestmark = pytest.mark.ros
@@ -67,8 +67,11 @@ def test_parameters_set_at_run_time(launch, probe):
     from tspfl_msgs.msg import ControllerState
     states = probe.record('/controller_state', ControllerState, depth=5000)
     sim, ctl, plan = start_loop(launch, 'lockstep', plan_depth=15)
+    # tracking, or holding its end: in lockstep the short plan can be over
+    # before this probe's subscription has matched the controller's
     probe.wait_for(lambda: states.received > 20 and states[-1].mode
-                   == TRACKING, 120, 'tracking', on_timeout=ctl.describe)
+                   in (TRACKING, HOLDING), 120, 'tracking or holding',
+                   on_timeout=ctl.describe)
 
     def set_double(name, value):
         p = Parameter(name=name, value=ParameterValue(
