@@ -34,7 +34,7 @@ import yaml
 from run_header import run_header
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the issue's limits: median request time from a start near the plan
+#: limits: the median request time from a start near the plan (s)
 LIMITS = {'PA': 1.0, 'PAAAA': 3.0}
 
 
