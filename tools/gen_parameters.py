@@ -50,6 +50,7 @@ UNITS = sorted([
     's of sim time', 's of wall time', 's', 'rad/s^2 and m/s^2', 'rad and rad/s',
     'rad/s', 'rad', 'm/s^2', 'm', 'kg m^2', 'kg', 'N m s/rad', 'N m', '1/s^2', '1/s',
     's^2/rad^2', '1/rad^2', '1/(N m)^2', 'bytes', 'messages', 'units of Jbar',
+    'rad/s^2', 'Hz', 'N m/sqrt(s)',
 ], key=len, reverse=True)
 
 TYPE_NAMES = {1: 'bool', 2: 'int', 3: 'double', 4: 'string', 5: 'byte[]',
