@@ -136,7 +136,7 @@ def test_linear_guess_runs_from_start_to_end():
     assert np.allclose(gx[0, :2], 0) and np.allclose(gx[-1, :2], [np.pi, 0])
 
 
-def _acrobot_balanced(max_joint_speed=0.0, **kw):
+def _acrobot_balanced(max_joint_speed=0.0, rate_weight=None, **kw):
     kw.setdefault('max_time', 900.0)     # a budget, not a time test
     from tspfl_planner.balanced import BalanceOptions
     from tspfl_core.goals import GoalSpec
@@ -146,8 +146,12 @@ def _acrobot_balanced(max_joint_speed=0.0, **kw):
     opts = SearchOptions().with_overrides(
         task='theta_com', action_half_width=(1.5,), depth_limit=200,
         goal=GoalSpec(level=LEVEL_BALANCED), **kw)
+    refine_kw = {}
+    if rate_weight is not None:
+        refine_kw['shooting'] = shooting.ShootingOptions(
+            rate_weight=rate_weight)
     balance = BalanceOptions(refine=RefineOptions(
-        guesses=('linear',), max_joint_speed=max_joint_speed))
+        guesses=('linear',), max_joint_speed=max_joint_speed, **refine_kw))
     return robot, plan_swing_up(robot, np.zeros(2), np.zeros(2), opts,
                                 seed=1, balance=balance)
 
@@ -257,3 +261,22 @@ def test_plan_guess_from_the_nearest_state_or_none_when_far():
     assert gu.shape == (N, 1)
     far = np.concatenate([s.q, s.dq + 10.0])
     assert plan_guess(robot, far, traj, 0.02) is None
+
+
+def test_a_higher_rate_weight_lowers_the_fastest_joint():
+    """refine.rate_weight (the cost on the links' absolute rates) does what
+    it says: a larger weight gives a balanced plan with slower links, at
+    the price of more torque."""
+    robot, low = _acrobot_balanced(rate_weight=1e-3)
+    robot, high = _acrobot_balanced(rate_weight=0.3)
+    assert low.success and high.success, (low.message, high.message)
+
+    def link_rates(out):
+        dq = out.plan.trajectory.dq
+        return np.max(np.abs(np.cumsum(dq, axis=1)))
+
+    def torque_cost(out):
+        r = out.plan.result
+        return float(np.sum(np.diff(r.t)[:, None] * r.tau ** 2))
+    assert link_rates(high) < 0.9 * link_rates(low)
+    assert torque_cost(high) > torque_cost(low)
