@@ -98,6 +98,9 @@ class PlanRelay:
                      node_name, topic]
         self._closed = False
         self.proc = None
+        # close() and the start of a helper exclude each other: a helper
+        # started after close() looked would be left running, orphaned
+        self._proc_lock = threading.Lock()
         self.starts = 0
         self._thread = threading.Thread(target=self._run, daemon=True,
                                         name='plan relay')
@@ -108,10 +111,14 @@ class PlanRelay:
         return data if data is not None and len(data) == n else None
 
     def _run(self) -> None:
-        while not self._closed:
-            self.starts += 1
-            self.proc = subprocess.Popen(self.argv, stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, env=self.env)
+        while True:
+            with self._proc_lock:
+                if self._closed:
+                    return
+                self.starts += 1
+                self.proc = subprocess.Popen(
+                    self.argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                    env=self.env)
             while not self._closed:
                 head = self._read(8)
                 if head is None:
@@ -152,8 +159,9 @@ class PlanRelay:
             getattr(intake, what)(x)
 
     def close(self) -> None:
-        self._closed = True
-        proc = self.proc
+        with self._proc_lock:
+            self._closed = True
+            proc = self.proc
         if proc is None:
             return
         try:
