@@ -78,6 +78,13 @@ def robot_of(name: str):
                            torque_limit=s['robot.torque_limit']))
 
 
+def planner_options(name: str):
+    """The planner node's NodeOptions from config/<name>.yaml."""
+    from tspfl_planner.planner_parameters import default_values, node_options
+    return node_options({**default_values(),
+                         **config_of(name)['planner']['ros__parameters']})
+
+
 def plan_for(name: str, log=print, feedback: str = 'joint_torque'):
     """(TrackedPlan, summary): the robot's goal-level-4 plan as the
     controller reads it from /plan, planned as the planner node plans a
@@ -95,12 +102,10 @@ def plan_for(name: str, log=print, feedback: str = 'joint_torque'):
         with open(path, 'rb') as f:
             return pickle.load(f)
     from std_msgs.msg import Header
-    from tspfl_planner.planner_parameters import default_values, node_options
     from tspfl_planner.planning import plan_swing_up
     from tspfl_ros.messages import plan_to_msg, reference_from_msg
     robot = robot_of(name)
-    opts = node_options({**default_values(),
-                         **config_of(name)['planner']['ros__parameters']})
+    opts = planner_options(name)
     z = np.zeros(robot.n)
     t0 = time.perf_counter()
     out = plan_swing_up(robot, z, z, opts.search, seed=opts.seed,
@@ -208,11 +213,9 @@ def replanned(name: str, robot, request, reference):
     wall s)."""
     from dataclasses import replace as _replace
     from std_msgs.msg import Header
-    from tspfl_planner.planner_parameters import default_values, node_options
     from tspfl_planner.planning import plan_swing_up
     from tspfl_ros.messages import plan_to_msg, reference_from_msg
-    opts = node_options({**default_values(),
-                         **config_of(name)['planner']['ros__parameters']})
+    opts = planner_options(name)
     search = opts.search.with_overrides(
         goal=_replace(opts.search.goal, level=request.goal_level),
         max_time=request.max_planning_time)

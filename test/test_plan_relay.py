@@ -17,4 +17,5 @@ def test_a_relay_closed_at_once_leaves_no_helper(ros_env, monkeypatch):
         relay.close()
         relay._thread.join(timeout=10.0)
         assert not relay._thread.is_alive()
-        assert relay.proc is None or relay.proc.wait(timeout=10.0) is not None
+        # gone already: close() ended any helper the thread had started
+        assert relay.proc is None or relay.proc.poll() is not None
